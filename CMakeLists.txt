@@ -1,0 +1,82 @@
+cmake_minimum_required(VERSION 3.16)  # SUNDIALS' config needs CMP0057 (IN_LIST)
+project(marionette_morph CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+add_compile_options(-Wall -Wextra)
+
+find_package(catkin REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+find_package(SUNDIALS REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES marionette_morph_core
+)
+
+# ---------------------------------------------------------------------------
+# The ROS-free morphing core: model, integration, optimizer, maps, file I/O.
+add_library(marionette_morph_core
+  src/core/model.cpp
+  src/core/model_derivatives.cpp
+  src/core/paper_arm.cpp
+  src/integration/dense_trajectory.cpp
+  src/integration/cvodes_integrator.cpp
+  src/pronto/cost.cpp
+  src/pronto/lq_solvers.cpp
+  src/pronto/projection.cpp
+  src/pronto/solver.cpp
+  src/pronto/options.cpp
+  src/core/cubic_spline.cpp
+  src/mapping/desired_trajectory.cpp
+  src/mapping/source_map.cpp
+  src/io/csv.cpp
+  src/io/result_writer.cpp
+  src/io/morph_job.cpp
+)
+target_include_directories(marionette_morph_core PUBLIC include)
+target_link_libraries(marionette_morph_core PUBLIC Eigen3::Eigen yaml-cpp
+  SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
+target_compile_definitions(marionette_morph_core PUBLIC
+  MARIONETTE_MORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(marionette_morph_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# Offline command-line tool (scripts/morph runs it).
+add_executable(morph tools/morph_cli.cpp)
+target_link_libraries(morph marionette_morph_core)
+
+# Benchmark program (not a test): benchmark/README in the top README.
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(bench_morph benchmark/bench_morph.cpp)
+  target_link_libraries(bench_morph marionette_morph_core benchmark::benchmark)
+endif()
+
+install(TARGETS marionette_morph_core morph
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY config data DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# ---------------------------------------------------------------------------
+if(CATKIN_ENABLE_TESTING)
+  catkin_add_gtest(test_model test/test_model.cpp)
+  target_link_libraries(test_model marionette_morph_core gtest_main)
+  catkin_add_gtest(test_integration test/test_integration.cpp)
+  target_link_libraries(test_integration marionette_morph_core gtest_main)
+  catkin_add_gtest(test_pronto test/test_pronto.cpp)
+  target_link_libraries(test_pronto marionette_morph_core gtest_main)
+  catkin_add_gtest(test_mapping test/test_mapping.cpp)
+  target_link_libraries(test_mapping marionette_morph_core gtest_main)
+  catkin_add_gtest(test_cli test/test_cli.cpp)
+  target_link_libraries(test_cli marionette_morph_core gtest_main)
+  target_compile_definitions(test_cli PRIVATE
+    MORPH_EXECUTABLE="$<TARGET_FILE:morph>")
+  add_dependencies(test_cli morph)
+endif()

@@ -1,0 +1,26 @@
+# The paper arm morph (shared/benchmarks/paper-arm.md): map, cost weights, optimizer.
+model: paper_arm
+
+# Source joints taken over by the marionette's joints; strings go straight above their
+# hooks and their lengths close the loop (the paper's map).
+map:
+  name: paper_arm_direct
+  joints:
+    - {target: shoulder, source: shoulder}
+    - {target: elbow, source: elbow}
+
+# Q = diag(100, 100, 1, 1, 1, 1, 0.1, 0.1), R = diag(0.01, 0.01), P1 = Q.
+weights:
+  position: {shoulder: 100, elbow: 100, string_x: 1, string_length: 1}
+  velocity: {shoulder_dot: 1, elbow_dot: 1, string_x_dot: 0.1, string_length_dot: 0.1}
+  input: {string_x_ddot: 0.01, string_length_ddot: 0.01}
+  terminal_scale: 1.0
+
+# Result and knot-grid rate (Hz).
+output_rate: 100
+
+# Optimizer options (all optional; defaults in include/marionette_morph/pronto/options.hpp).
+optimizer:
+  max_iterations: 50
+  tolerance: 1.0e-6
+  steepest_iterations: 2

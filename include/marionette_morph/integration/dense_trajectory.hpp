@@ -1,0 +1,54 @@
+// A vector-valued function of time stored as knots (t_k, y_k, ydot_k) and evaluated
+// by piecewise cubic Hermite interpolation: the integrator's own steps, so fast
+// transients keep their resolution. Knot times strictly increase.
+#pragma once
+
+#include <vector>
+
+#include "marionette_morph/core/types.hpp"
+
+namespace marionette_morph {
+
+class DenseTrajectory {
+ public:
+  DenseTrajectory() = default;
+  explicit DenseTrajectory(int dimension) : dimension_(dimension) {}
+
+  int dimension() const { return dimension_; }
+  int numKnots() const { return static_cast<int>(times_.size()); }
+  bool empty() const { return times_.empty(); }
+  double startTime() const { return times_.front(); }
+  double endTime() const { return times_.back(); }
+  const std::vector<double>& times() const { return times_; }
+
+  void clear() { times_.clear(); values_.clear(); derivatives_.clear(); }
+  void reserve(int knots);
+  /// Appends a knot; t must exceed the last knot time (a knot at the same time
+  /// replaces the last one).
+  void append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot);
+
+  /// y(t) and ydot(t); t is clamped to [start, end].
+  void evaluate(double t, Eigen::Ref<Vector> y) const;
+  void evaluate(double t, Eigen::Ref<Vector> y, Eigen::Ref<Vector> ydot) const;
+  Vector operator()(double t) const;
+
+  Eigen::Map<const Vector> knotValue(int k) const {
+    return Eigen::Map<const Vector>(values_.data() + static_cast<size_t>(k) * dimension_, dimension_);
+  }
+  Eigen::Map<const Vector> knotDerivative(int k) const {
+    return Eigen::Map<const Vector>(derivatives_.data() + static_cast<size_t>(k) * dimension_, dimension_);
+  }
+
+ private:
+  int segment(double t) const;
+
+  int dimension_ = 0;
+  std::vector<double> times_, values_, derivatives_;
+  mutable int last_segment_ = 0;  // cache for monotone queries (not thread-shared)
+};
+
+/// Index k of the segment [times[k], times[k+1]] containing t (clamped), starting the
+/// search from a hint.
+int findSegment(const std::vector<double>& times, double t, int hint);
+
+}  // namespace marionette_morph

@@ -1,0 +1,76 @@
+// The ODE interface the optimizer sees, and its SUNDIALS (CVODES, BDF with a dense
+// direct linear solver) implementation. ROS-free.
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "marionette_morph/integration/dense_trajectory.hpp"
+
+namespace marionette_morph {
+
+/// y' = g(t, y), optionally with a Jacobian, quadratures (integrals of a function of
+/// the solution, not error-controlled) and a projection onto an invariant manifold.
+class OdeSystem {
+ public:
+  virtual ~OdeSystem() = default;
+  virtual int dimension() const = 0;
+  /// Returns false for a failure the integrator may retry with a smaller step.
+  virtual bool rhs(double t, const Vector& y, Vector& ydot) = 0;
+  virtual bool hasJacobian() const { return false; }
+  virtual bool jacobian(double /*t*/, const Vector& /*y*/, Eigen::Ref<Matrix> /*jac*/) { return false; }
+  virtual int quadratureDimension() const { return 0; }
+  virtual bool quadrature(double /*t*/, const Vector& /*y*/, Vector& /*integrand*/) { return false; }
+  virtual bool hasProjection() const { return false; }
+  /// Moves y onto the manifold in place; false if it cannot.
+  virtual bool project(double /*t*/, Vector& /*y*/) { return true; }
+  /// Called at every accepted step (and at the initial time) with the solution there;
+  /// `on_grid` tells whether t is one of the grid times (steps end exactly on them).
+  virtual void onStep(double /*t*/, const Vector& /*y*/, bool /*on_grid*/) {}
+};
+
+struct IntegratorSettings {
+  double relative_tolerance = 1e-8;
+  double absolute_tolerance = 1e-10;
+  double max_step = 0.01;        ///< s; steps also end at every grid time
+  long max_steps = 500000;
+  double blow_up_bound = 1e8;    ///< |y|_inf above this counts as a failed integration
+};
+
+enum class IntegrationStatus { kSuccess, kFailed, kCancelled };
+
+struct IntegrationOutcome {
+  IntegrationStatus status = IntegrationStatus::kSuccess;
+  std::string message;           ///< why it failed
+  double time_reached = 0.0;
+  long steps = 0, rhs_evaluations = 0;
+  Vector final_state;            ///< y(t1) (or where it stopped)
+  Vector quadrature;             ///< integrals over [t0, t1] (sign: as integrated in time)
+  bool ok() const { return status == IntegrationStatus::kSuccess; }
+};
+
+/// Integrates from t0 to t1 (backward if t1 < t0). Every step ends on the grid times
+/// between them (ascending list, may be empty), so stored knots include the grid.
+/// If `record` is given it receives (t, y, y') at every step, in increasing time.
+/// A set `cancel` flag stops the integration at the next step.
+class CvodesIntegrator {
+ public:
+  CvodesIntegrator();
+  ~CvodesIntegrator();
+  CvodesIntegrator(const CvodesIntegrator&) = delete;
+  CvodesIntegrator& operator=(const CvodesIntegrator&) = delete;
+
+  IntegrationOutcome integrate(OdeSystem& system, double t0, double t1, const Vector& y0,
+                               const std::vector<double>& grid, const IntegratorSettings& settings,
+                               DenseTrajectory* record = nullptr,
+                               const std::atomic<bool>* cancel = nullptr);
+
+  struct Impl;  // SUNDIALS state (defined in the source file)
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace marionette_morph

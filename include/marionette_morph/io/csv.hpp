@@ -1,0 +1,14 @@
+// Reading source motions from CSV: a header `time,<joint>,...` then one row per
+// sample; times in seconds (strictly increasing, any rate), joint values in radians.
+// Errors name the file, the line and the field.
+#pragma once
+
+#include <string>
+
+#include "marionette_morph/mapping/source_map.hpp"
+
+namespace marionette_morph {
+
+SourceMotion readSourceCsv(const std::string& path);
+
+}  // namespace marionette_morph

@@ -1,0 +1,49 @@
+// A morph from configuration to sampled result, shared by the CLI, the benchmark,
+// the tests (and the ROS server): which model, which map, which weights and options,
+// and the conversion of the optimizer's result to fixed-rate samples.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "marionette_morph/mapping/source_map.hpp"
+#include "marionette_morph/pronto/solver.hpp"
+
+namespace marionette_morph {
+
+/// Names of the built-in models.
+std::vector<std::string> builtinModelNames();
+/// A built-in model by name; throws MorphError naming the known ones.
+std::shared_ptr<const Model> makeModel(const std::string& name);
+
+struct MorphConfig {
+  std::shared_ptr<const Model> model;
+  SourceMapDescription map;
+  CostWeights weights;
+  SolverOptions options;
+  double output_rate = 100.0;  ///< Hz: the knot grid and the result samples
+};
+
+/// The package's default configuration file of a model: config/<model>.yaml.
+std::string defaultConfigPath(const std::string& model_name);
+/// Loads model, map, weights (by variable name) and optimizer options from YAML.
+/// Layout: see config/paper_arm.yaml. Errors name the file and the key.
+MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path = "");
+
+/// The problem of morphing `motion` (its whole time span) with `config`: desired
+/// trajectory from the map, weights, the rest state as initial state.
+MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion);
+
+/// The result at fixed-rate samples (the problem grid).
+struct SampledResult {
+  std::vector<double> times;
+  Matrix states, inputs, tensions;           ///< samples x (nx | nu | nstrings)
+  Matrix desired_states, desired_inputs;     ///< samples x (nx | nu)
+  Vector rms_position_error;                 ///< per configuration variable, over the samples
+  double max_loop_residual = 0.0;            ///< max |phi| over samples (m)
+  /// Sample intervals [first, last] (seconds) where a string would have to push.
+  std::vector<std::vector<std::pair<double, double>>> pushing_intervals;  // per string
+};
+SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory);
+
+}  // namespace marionette_morph

@@ -1,0 +1,34 @@
+// Writers of a morph's results. Every file is written to a temporary name beside the
+// target and renamed into place when complete: no partial file is left behind.
+#pragma once
+
+#include <string>
+
+#include "marionette_morph/io/morph_job.hpp"
+
+namespace marionette_morph {
+
+/// Throws MorphError if `path` cannot be created (checked before a long run).
+void checkWritable(const std::string& path);
+
+/// result.csv: `time`, each configuration variable, each `<name>_dot`, each input,
+/// then `<string>_tension` (N); one row per sample.
+void writeResultCsv(const std::string& path, const Model& model, const SampledResult& samples);
+
+/// The same layout for the desired trajectory (tensions omitted).
+void writeDesiredCsv(const std::string& path, const Model& model, const SampledResult& samples);
+
+/// report.json: iterations, converged, status, message, final_cost, wall_time_s,
+/// history (cost, descent, method, step per iteration), tracking RMS errors, loop
+/// residual, tensions and pushing intervals.
+void writeReportJson(const std::string& path, const Model& model, const std::string& source,
+                     const SolverResult& result, const SampledResult& samples);
+
+/// Drawing points (x, y, z per point: joint origins, hooks, anchors) of the result
+/// and of the desired configuration, at every sample: for the plots' frames.
+void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& samples);
+
+/// Writes `text` atomically.
+void writeFileAtomically(const std::string& path, const std::string& text);
+
+}  // namespace marionette_morph

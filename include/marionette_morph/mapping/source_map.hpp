@@ -1,0 +1,53 @@
+// Source motions and the map from a source's configuration space to a marionette's.
+//
+// The map (as in Johnson & Murphey): target joint variables are taken over from
+// source joints (with an optional scale and offset); target joints that no source
+// joint drives keep their rest value; then every string's control point is put
+// directly above (along the constant anchor axis) its hook at the mapped pose and its
+// length closes the loop there. Desired velocities and inputs follow by differentiating
+// the interpolated result (see DesiredTrajectory).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "marionette_morph/core/model.hpp"
+
+namespace marionette_morph {
+
+/// A timed table of source joint values (rad), validated: strictly increasing times,
+/// at least two samples, finite values.
+struct SourceMotion {
+  std::string origin;                ///< where it came from (file name), for messages
+  std::vector<std::string> joints;
+  std::vector<double> times;         ///< s
+  Matrix positions;                  ///< samples x joints
+  int jointIndex(const std::string& name) const;  ///< -1 if absent
+  double duration() const { return times.back() - times.front(); }
+};
+
+/// Throws MorphError naming the sample and joint at fault.
+void validateSourceMotion(const SourceMotion& motion);
+
+struct JointMapEntry {
+  std::string target;   ///< configuration variable of the marionette
+  std::string source;   ///< joint of the source motion
+  double scale = 1.0, offset = 0.0;  ///< target = scale * source + offset
+};
+
+struct SourceMapDescription {
+  std::string name;
+  std::vector<JointMapEntry> joints;
+};
+
+/// Checks the map against a model and a motion (unknown or repeated names).
+void validateMap(const Model& model, const SourceMapDescription& map, const SourceMotion& motion);
+
+/// The mapped marionette configuration at each source sample (samples x nq).
+Matrix mapConfigurations(const Model& model, const SourceMapDescription& map, const SourceMotion& motion);
+
+/// Sets every string's anchor variables to its hook's coordinates and its length to
+/// the hook-anchor distance, at the dynamic configuration in q (in place).
+void placeStringsAboveHooks(const Model& model, Vector& q);
+
+}  // namespace marionette_morph

@@ -1,0 +1,99 @@
+// The linear-quadratic pieces of one PRONTO iteration about an admissible iterate
+// (see the README's "Method" and shared/notes/pronto.md for the equations):
+//   - the regulator Riccati, whose gain Kr(t) defines the projection operator;
+//   - the costate of the projected system (for the Newton terms);
+//   - the descent Riccati and its affine term, and the forward descent direction
+//     zeta = (z, v) with Dh . zeta.
+// Riccati and costate equations run backward from T, the direction forward from t0,
+// all with CVODES on the problem's knot grid.
+#pragma once
+
+#include <atomic>
+
+#include "marionette_morph/integration/ode.hpp"
+#include "marionette_morph/pronto/options.hpp"
+#include "marionette_morph/pronto/problem.hpp"
+
+namespace marionette_morph {
+
+/// Linearization of the dynamics and of the cost along an iterate, evaluated at any
+/// time (cached for the last time asked). Optional Newton terms: the Hessians of
+/// costate' f tabulated on the problem grid, linear in between.
+class LocalModel {
+ public:
+  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate);
+
+  /// Sets x, u, A, B, a, b at time t.
+  void at(double t);
+  Vector x, u, a, b;
+  Matrix A, B;
+
+  /// Tabulates the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu on the grid.
+  void tabulateNewtonTerms(const DenseTrajectory& costate);
+  bool hasNewtonTerms() const { return !newton_table_.empty(); }
+  /// Newton terms at t (after tabulateNewtonTerms).
+  void newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const;
+
+  const MorphProblem& problem() const { return problem_; }
+  const TrackingCost& cost() const { return cost_; }
+
+ private:
+  const MorphProblem& problem_;
+  const TrajectoryPair& iterate_;
+  TrackingCost cost_;
+  ModelData data_;
+  double cached_time_;
+  CubicSpline newton_table_;
+  mutable Vector newton_buffer_;
+};
+
+/// A time-varying gain K(t) (nu x nx), sampled on the problem grid (cubic spline).
+class FeedbackGain {
+ public:
+  FeedbackGain() = default;
+  FeedbackGain(int rows, int cols, CubicSpline packed) : rows_(rows), cols_(cols), packed_(std::move(packed)) {}
+  void evaluate(double t, Matrix& k) const;
+  void evaluate(double t, Matrix& k, Matrix& k_dot) const;  ///< also dK/dt
+  bool empty() const { return packed_.empty(); }
+  int rows() const { return rows_; }
+  int cols() const { return cols_; }
+
+ private:
+  int rows_ = 0, cols_ = 0;
+  CubicSpline packed_;  // column-major entries of K
+  mutable Vector buffer_, rate_buffer_;
+};
+
+/// Outcome of a backward or forward LQ solve.
+struct LqOutcome {
+  bool ok = false;
+  bool cancelled = false;
+  std::string message;
+};
+
+/// Regulator Riccati -Pr' = A'Pr + Pr A - Pr B Rr^-1 B' Pr + Qr, Pr(T) = Qr, with
+/// Qr, Rr the cost weights scaled by the options; gain Kr = Rr^-1 B' Pr.
+LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator,
+                         FeedbackGain& gain, const std::atomic<bool>* cancel);
+
+/// Costate of the projected system: -q' = (A - B Kr)' q + a - Kr' b, q(T) = r1.
+LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const SolverOptions& options,
+                       CvodesIntegrator& integrator, DenseTrajectory& costate,
+                       const std::atomic<bool>* cancel);
+
+/// Descent direction of the LQ subproblem with model weights
+///   Qo = 2Q (+ Newton term), So = 0 (+ Newton term), Ro = 2R, Po = 2 P1,
+/// (steepest descent in the cost's own metric, or Newton if local has Newton terms).
+struct DescentDirection {
+  DenseTrajectory z, v;
+  double descent = 0.0;  ///< Dh . zeta
+};
+LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options,
+                       CvodesIntegrator& integrator, DescentDirection& direction,
+                       const std::atomic<bool>* cancel);
+
+/// Packs the upper triangle of a symmetric matrix (column by column) and back.
+void packSymmetric(const Matrix& p, Eigen::Ref<Vector> packed);
+void unpackSymmetric(const Eigen::Ref<const Vector>& packed, Matrix& p);
+
+}  // namespace marionette_morph

@@ -1,0 +1,46 @@
+// Settings of the projection-operator Newton method. Every field has a default that
+// works for the shipped problems; any subset can be set from YAML.
+#pragma once
+
+#include <string>
+
+#include "marionette_morph/integration/ode.hpp"
+
+namespace YAML { class Node; }
+
+namespace marionette_morph {
+
+struct SolverOptions {
+  int max_iterations = 50;
+  /// Converged when |Dh . zeta| <= tolerance * h (relative to the cost).
+  double tolerance = 1e-6;
+  /// Iterations (from 0) that use steepest descent before Newton is tried.
+  int steepest_iterations = 2;
+  /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
+  /// 2P1: Gauss-Newton) or "identity" (I, I, I).
+  std::string steepest_metric = "cost";
+  /// Armijo: accept gamma when h(P(xi)) <= h + armijo_alpha gamma Dh . zeta.
+  double armijo_alpha = 1e-4;
+  double armijo_beta = 0.5;            ///< step shrink factor
+  int max_line_search_trials = 30;
+  /// Regulator (projection operator) weights, as multiples of the cost weights.
+  double regulator_state_scale = 1.0;
+  double regulator_input_scale = 1.0;
+  /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
+  double regulator_lead_time = 1.0;
+  /// A descent Riccati solution larger than this (max abs entry) is a conjugate-point
+  /// escape: the Newton model is not positive definite, fall back.
+  double riccati_bound = 1e9;
+  /// Integrator settings of the projections (the admissible trajectories and their
+  /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
+  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 500000, 1e4};
+  IntegratorSettings riccati_integration{1e-7, 1e-9, 0.01, 500000, 1e12};
+};
+
+/// Overrides the fields present in the YAML mapping; throws MorphError naming an
+/// unknown key or a bad value.
+void applyOptions(const YAML::Node& node, SolverOptions& options, const std::string& where);
+/// Loads options from a YAML file (its top level or its `optimizer:` mapping).
+SolverOptions loadSolverOptions(const std::string& path, SolverOptions defaults = SolverOptions());
+
+}  // namespace marionette_morph

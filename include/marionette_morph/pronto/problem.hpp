@@ -1,0 +1,81 @@
+// The trajectory-morphing optimal control problem and the trajectories the
+// optimizer passes around. ROS-free.
+//
+//   h(x, u) = integral_t0^T (x - xd)' Q (x - xd) + (u - ud)' R (u - ud) dt
+//             + (x(T) - xd(T))' P1 (x(T) - xd(T))
+// with diagonal Q, R, P1, over trajectories with x' = f(x, u), x(t0) fixed.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "marionette_morph/core/cubic_spline.hpp"
+#include "marionette_morph/core/model.hpp"
+#include "marionette_morph/integration/dense_trajectory.hpp"
+#include "marionette_morph/mapping/desired_trajectory.hpp"
+
+namespace marionette_morph {
+
+/// Diagonal cost weights in state and input order.
+struct CostWeights {
+  Vector state;     ///< Q diagonal (nx)
+  Vector input;     ///< R diagonal (nu)
+  Vector terminal;  ///< P1 diagonal (nx)
+};
+
+struct MorphProblem {
+  std::shared_ptr<const Model> model;
+  std::shared_ptr<const DesiredTrajectory> desired;
+  CostWeights weights;
+  double start_time = 0.0, end_time = 0.0;
+  Vector initial_state;        ///< x(t0), on the constraint manifold
+  std::vector<double> grid;    ///< knot grid (s): every integration step ends on it; the output samples
+
+  /// Checks sizes and finiteness; throws MorphError naming the field.
+  void validate() const;
+};
+
+/// An admissible (or candidate) trajectory: states and inputs with their time
+/// derivatives on the integrator's steps (cubic Hermite), so fast transients keep
+/// their resolution and (x, u) stay consistent between knots.
+struct TrajectoryPair {
+  DenseTrajectory x;
+  DenseTrajectory u;
+};
+
+/// The curve xi = (x + gamma z, u + gamma v) that a trial projects (z, v optional).
+struct Curve {
+  const DenseTrajectory* x = nullptr;
+  const DenseTrajectory* u = nullptr;
+  const DenseTrajectory* z = nullptr;
+  const DenseTrajectory* v = nullptr;
+  double gamma = 0.0;
+  void evaluate(double t, Vector& alpha, Vector& mu) const;
+  /// Also the time derivatives.
+  void evaluate(double t, Vector& alpha, Vector& mu, Vector& alpha_dot, Vector& mu_dot) const;
+};
+
+/// The running and terminal tracking cost and their gradients
+/// (a = l_x, b = l_u, r1 = m_x).
+class TrackingCost {
+ public:
+  explicit TrackingCost(const MorphProblem& problem);
+  double running(double t, const Vector& x, const Vector& u) const;
+  void runningGradient(double t, const Vector& x, const Vector& u, Vector& a, Vector& b) const;
+  double terminal(const Vector& x_end) const;
+  Vector terminalGradient(const Vector& x_end) const;
+  /// Desired state and input at t.
+  void desired(double t, Vector& xd, Vector& ud) const;
+
+ private:
+  const MorphProblem& problem_;
+  mutable Vector xd_, ud_;
+};
+
+/// A trajectory that holds x0 still with inputs u0 over [t0, T] (the initial guess).
+TrajectoryPair constantTrajectory(double t0, double t1, const Vector& x0, const Vector& u0);
+
+/// Uniform grid t0, t0 + dt, ..., ending exactly at t1.
+std::vector<double> uniformGrid(double t0, double t1, double dt);
+
+}  // namespace marionette_morph

@@ -1,0 +1,30 @@
+// The projection operator P(xi): from a curve xi = (alpha, mu) (not necessarily
+// admissible) to the admissible trajectory
+//   x(t0) = alpha(t0),  x' = f(x, u),  u = mu + K(t) (alpha - x),
+// integrated with CVODES (BDF) and kept on the string constraint manifold by
+// CVODES' projection after every step. Also returns the cost h of the result.
+#pragma once
+
+#include <atomic>
+
+#include "marionette_morph/integration/ode.hpp"
+#include "marionette_morph/pronto/lq_solvers.hpp"
+#include "marionette_morph/pronto/options.hpp"
+#include "marionette_morph/pronto/problem.hpp"
+
+namespace marionette_morph {
+
+struct ProjectionOutcome {
+  bool ok = false;
+  bool cancelled = false;
+  std::string message;  ///< why the projection failed (blow-up, integrator failure, ...)
+  double cost = 0.0;
+  TrajectoryPair trajectory;
+};
+
+/// Projects `curve` with the feedback `gain` (nullptr: open loop, u = mu).
+ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const FeedbackGain* gain,
+                          const SolverOptions& options, CvodesIntegrator& integrator,
+                          const std::atomic<bool>* cancel);
+
+}  // namespace marionette_morph

@@ -1,0 +1,76 @@
+// PRONTO, the projection-operator Newton method (Hauser), for trajectory morphing.
+//
+// solve() starts from an admissible trajectory and repeats:
+//   1. linearize along the current iterate and build the regulator gain Kr(t);
+//   2. compute a descent direction zeta from the LQ subproblem (steepest descent in
+//      the cost's metric for the first iterations, Newton after; Newton falls back
+//      to steepest descent when its Riccati escapes or Dh . zeta >= 0);
+//   3. stop if |Dh . zeta| <= tolerance * h, the iteration limit is hit, or a cancel
+//      was requested;
+//   4. Armijo: project x + gamma zeta for gamma = 1, beta, beta^2, ... until
+//      h(P(xi)) <= h + alpha gamma Dh . zeta; a failed projection counts as rejected.
+// Every iterate is admissible and has lower cost than the one before, so the current
+// iterate is always the best one found.
+#pragma once
+
+#include <atomic>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "marionette_morph/pronto/options.hpp"
+#include "marionette_morph/pronto/problem.hpp"
+
+namespace marionette_morph {
+
+enum class DescentMethod { kSteepest, kNewton };
+const char* toString(DescentMethod method);
+
+/// One iteration as reported to callbacks and in the result history. Iteration k
+/// reports the cost of iterate k, the descent derivative of its direction, the method
+/// that found it and the accepted Armijo step (0 if none was taken).
+struct IterationReport {
+  int iteration = 0;
+  double cost = 0.0;
+  double descent = 0.0;  ///< Dh . zeta
+  DescentMethod method = DescentMethod::kSteepest;
+  double step = 0.0;
+  int line_search_trials = 0;
+  double elapsed_s = 0.0;  ///< since solve() started
+  std::string note;        ///< why Newton fell back, if it did
+};
+
+enum class SolverStatus { kConverged, kIterationLimit, kLineSearchFailed, kCancelled, kFailed };
+const char* toString(SolverStatus status);
+
+struct SolverResult {
+  SolverStatus status = SolverStatus::kFailed;
+  std::string message;
+  TrajectoryPair trajectory;   ///< the best admissible trajectory found
+  double cost = 0.0;
+  int iterations = 0;          ///< accepted steps
+  std::vector<IterationReport> history;
+  double wall_time_s = 0.0;
+  bool converged() const { return status == SolverStatus::kConverged; }
+};
+
+using IterationCallback = std::function<void(const IterationReport&)>;
+
+class ProntoSolver {
+ public:
+  ProntoSolver(const MorphProblem& problem, SolverOptions options);
+
+  /// Optimizes from `initial`, which is projected open loop first (so any curve
+  /// starting at the problem's initial state may be given). `cancel`, when set, stops
+  /// within one integration step; the result then carries the best iterate.
+  SolverResult solve(const TrajectoryPair& initial, const IterationCallback& callback = nullptr,
+                     const std::atomic<bool>* cancel = nullptr);
+
+  const SolverOptions& options() const { return options_; }
+
+ private:
+  const MorphProblem& problem_;
+  SolverOptions options_;
+};
+
+}  // namespace marionette_morph

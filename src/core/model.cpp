@@ -1,0 +1,235 @@
+#include "marionette_morph/core/model.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <set>
+
+#include "residual.hpp"
+
+namespace marionette_morph {
+
+namespace {
+int findIndex(const std::vector<std::string>& names, const std::string& name) {
+  const auto it = std::find(names.begin(), names.end(), name);
+  return it == names.end() ? -1 : static_cast<int>(it - names.begin());
+}
+}  // namespace
+
+Model::Model(ModelDescription description) : description_(std::move(description)) {
+  const std::string where = "model '" + description_.name + "': ";
+  std::set<std::string> seen;
+  auto addName = [&](const std::string& name, const std::string& what) {
+    if (name.empty()) throw MorphError(where + what + " has an empty variable name");
+    if (!seen.insert(name).second) throw MorphError(where + "variable '" + name + "' is defined twice");
+    configuration_names_.push_back(name);
+  };
+  std::vector<std::string> body_names;
+  for (size_t i = 0; i < description_.bodies.size(); ++i) {
+    const BodyDescription& b = description_.bodies[i];
+    if (b.parent >= static_cast<int>(i) || b.parent < -1)
+      throw MorphError(where + "body '" + b.name + "' must come after its parent");
+    if (b.mass < 0.0) throw MorphError(where + "body '" + b.name + "' has negative mass");
+    if (b.joint_type != JointType::kFixed && std::abs(b.joint_axis.norm() - 1.0) > 1e-9)
+      throw MorphError(where + "joint axis of body '" + b.name + "' is not a unit vector");
+    body_names.push_back(b.name);
+    if (b.joint_type == JointType::kFixed) {
+      body_variable_.push_back(-1);
+    } else {
+      body_variable_.push_back(num_dynamic_++);
+      addName(b.variable, "joint of body '" + b.name + "'");
+    }
+  }
+  for (const std::string& k : description_.kinematic_variables) addName(k, "kinematic variable");
+  for (const std::string& k : description_.kinematic_variables) input_names_.push_back(k + "_ddot");
+  for (const StringDescription& s : description_.strings) {
+    string_names_.push_back(s.name);
+    const int body = findIndex(body_names, s.body);
+    if (body < 0) throw MorphError(where + "string '" + s.name + "' hangs from unknown body '" + s.body + "'");
+    string_body_.push_back(body);
+    std::array<int, 3> anchor{-1, -1, -1};
+    for (int a = 0; a < 3; ++a) {
+      if (s.anchor_variables[a].empty()) continue;
+      const int k = findIndex(description_.kinematic_variables, s.anchor_variables[a]);
+      if (k < 0)
+        throw MorphError(where + "string '" + s.name + "': anchor variable '" + s.anchor_variables[a] +
+                         "' is not a kinematic variable");
+      anchor[a] = num_dynamic_ + k;
+    }
+    string_anchor_index_.push_back(anchor);
+    const int li = findIndex(description_.kinematic_variables, s.length_variable);
+    if (li < 0)
+      throw MorphError(where + "string '" + s.name + "': length variable '" + s.length_variable +
+                       "' is not a kinematic variable");
+    string_length_index_.push_back(num_dynamic_ + li);
+  }
+  if (description_.rest_configuration.size() != 0 &&
+      description_.rest_configuration.size() != numConfiguration())
+    throw MorphError(where + "rest configuration has the wrong size");
+}
+
+int Model::configurationIndex(const std::string& name) const {
+  return findIndex(configuration_names_, name);
+}
+
+Vector Model::restState() const {
+  if (description_.rest_configuration.size() == 0)
+    throw MorphError("model '" + name() + "' has no rest configuration");
+  Vector x = Vector::Zero(numState());
+  x.head(numConfiguration()) = description_.rest_configuration;
+  return x;
+}
+
+ModelData::ModelData(const Model& model) {
+  const int nx = model.numState(), nu = model.numInput(), ny = model.numDynamic() + model.numStrings();
+  xdot = Vector::Zero(nx);
+  multipliers = Vector::Zero(model.numStrings());
+  tension = Vector::Zero(model.numStrings());
+  A = Matrix::Zero(nx, nx);
+  B = Matrix::Zero(nx, nu);
+  hess_xx = Matrix::Zero(nx, nx);
+  hess_xu = Matrix::Zero(nx, nu);
+  hess_uu = Matrix::Zero(nu, nu);
+  kkt = Matrix::Zero(ny, ny);
+  kkt_lu = Eigen::PartialPivLU<Matrix>(ny);
+  rhs = Vector::Zero(ny);
+  acc_mult = Vector::Zero(ny);
+  residual = Vector::Zero(ny);
+  residual_jacobian = Matrix::Zero(ny, nx + nu);
+}
+
+namespace detail {
+/// Solves the KKT system for (q_dyn_ddot, lambda) at (x, u), leaving the factorized
+/// KKT matrix in data. The residual is linear in (q_dyn_ddot, lambda), so its columns
+/// are differences of residual evaluations.
+void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
+  const int ny = nd + ns;
+  const Vector q = x.head(nq), qd = x.tail(nq);
+  Vector qdd(nq);
+  qdd.head(nd).setZero();
+  qdd.tail(nq - nd) = u;
+  Vector lambda = Vector::Zero(ns);
+  Vector r0, r;
+  inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0);
+  for (int j = 0; j < ny; ++j) {
+    if (j < nd) qdd[j] = 1.0; else lambda[j - nd] = 1.0;
+    inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r);
+    data.kkt.col(j) = r - r0;
+    if (j < nd) qdd[j] = 0.0; else lambda[j - nd] = 0.0;
+  }
+  data.kkt_lu.compute(data.kkt);
+  const auto pivots = data.kkt_lu.matrixLU().diagonal().cwiseAbs();
+  if (!(pivots.minCoeff() > 1e-12 * pivots.maxCoeff()) || !(data.kkt_lu.rcond() > 1e-13)) {
+    throw MorphError("model '" + model.name() +
+                     "': the string constraints are singular at this configuration (a string "
+                     "cannot act on the joints, e.g. a straight arm under a vertical string)");
+  }
+  data.acc_mult = data.kkt_lu.solve(-r0);
+}
+}  // namespace detail
+
+void computeDynamics(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  detail::solveAccelerations(model, data, x, u);
+  data.xdot.head(nq) = x.tail(nq);
+  data.xdot.segment(nq, nd) = data.acc_mult.head(nd);
+  data.xdot.tail(nq - nd) = u;
+  data.multipliers = data.acc_mult.tail(model.numStrings());
+  data.tension = -data.multipliers;
+}
+
+Vector constraintResidual(const Model& model, const Vector& q) {
+  const Vector zero = Vector::Zero(q.size());
+  detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  Vector phi(model.numStrings());
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
+    phi[s] = (p.hook - p.anchor).norm() - p.length;
+  }
+  return phi;
+}
+
+Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vector& qdot) {
+  const Vector zero = Vector::Zero(q.size());
+  detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, qdot, zero, k);
+  Vector phi_dot(model.numStrings());
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
+    const Vector3 n = (p.hook - p.anchor).normalized();
+    phi_dot[s] = n.dot(p.hook_vel - p.anchor_vel) - p.length_vel;
+  }
+  return phi_dot;
+}
+
+Matrix constraintJacobian(const Model& model, const Vector& q) {
+  // phi_dot = J qdot exactly, so the columns are phi_dot at unit velocities.
+  const int nq = model.numConfiguration();
+  Matrix jac(model.numStrings(), nq);
+  Vector e = Vector::Zero(nq);
+  for (int j = 0; j < nq; ++j) {
+    e[j] = 1.0;
+    jac.col(j) = constraintVelocityResidual(model, q, e);
+    e[j] = 0.0;
+  }
+  return jac;
+}
+
+bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int max_iterations) {
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  if (model.numStrings() == 0) return true;
+  auto q = x.head(nq);
+  auto qd = x.tail(nq);
+  bool converged = false;
+  for (int it = 0; it < max_iterations; ++it) {
+    const Vector phi = constraintResidual(model, q);
+    if (phi.lpNorm<Eigen::Infinity>() <= tolerance) {
+      converged = true;
+      break;
+    }
+    const Matrix jd = constraintJacobian(model, q).leftCols(nd);
+    q.head(nd) -= jd.transpose() * (jd * jd.transpose()).ldlt().solve(phi);
+  }
+  if (!converged && constraintResidual(model, q).lpNorm<Eigen::Infinity>() > tolerance) return false;
+  const Matrix jac = constraintJacobian(model, q);
+  const Matrix jd = jac.leftCols(nd);
+  qd.head(nd) -= jd.transpose() * (jd * jd.transpose()).ldlt().solve(jac * qd);
+  return true;
+}
+
+std::vector<Vector3> drawingPoints(const Model& model, const Vector& q) {
+  const Vector zero = Vector::Zero(q.size());
+  detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  std::vector<Vector3> points(k.origin.begin(), k.origin.end());
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
+    points.push_back(p.hook);
+    points.push_back(p.anchor);
+  }
+  return points;
+}
+
+void finiteDifferenceDerivatives(const Model& model, const Vector& x, const Vector& u, Matrix& A,
+                                 Matrix& B, double step) {
+  ModelData data(model);
+  const int nx = model.numState(), nu = model.numInput();
+  A.resize(nx, nx);
+  B.resize(nx, nu);
+  Vector xp = x, up = u;
+  for (int j = 0; j < nx + nu; ++j) {
+    double& v = j < nx ? xp[j] : up[j - nx];
+    const double saved = v, h = step * (1.0 + std::abs(saved));
+    v = saved + h;
+    computeDynamics(model, data, xp, up);
+    const Vector fp = data.xdot;
+    v = saved - h;
+    computeDynamics(model, data, xp, up);
+    const Vector col = (fp - data.xdot) / (2.0 * h);
+    v = saved;
+    if (j < nx) A.col(j) = col; else B.col(j - nx) = col;
+  }
+}
+
+}  // namespace marionette_morph

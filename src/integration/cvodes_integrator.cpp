@@ -1,0 +1,239 @@
+#include <cvodes/cvodes.h>
+#include <cvodes/cvodes_proj.h>
+#include <nvector/nvector_serial.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "marionette_morph/integration/ode.hpp"
+
+namespace marionette_morph {
+
+struct CvodesIntegrator::Impl {
+  SUNContext context = nullptr;
+  OdeSystem* system = nullptr;
+  Vector y, ydot, quad;
+  double blow_up_bound = 1e8;
+  std::string last_error;    // from our callbacks: the root cause
+  std::string solver_error;  // from CVODES' error handler
+  long rhs_evaluations = 0;
+};
+
+namespace {
+using Impl = CvodesIntegrator::Impl;
+
+Eigen::Map<Vector> view(N_Vector v) { return Eigen::Map<Vector>(N_VGetArrayPointer(v), N_VGetLength(v)); }
+
+int rhsCallback(realtype t, N_Vector y, N_Vector ydot, void* user) {
+  auto* impl = static_cast<Impl*>(user);
+  ++impl->rhs_evaluations;
+  impl->y = view(y);
+  if (!impl->y.allFinite() || impl->y.lpNorm<Eigen::Infinity>() > impl->blow_up_bound) {
+    impl->last_error = "the solution left the bounded region (blow-up) at t = " + std::to_string(t);
+    return -1;
+  }
+  try {
+    if (!impl->system->rhs(t, impl->y, impl->ydot)) return 1;
+  } catch (const std::exception& e) {
+    impl->last_error = e.what();
+    return -1;
+  }
+  if (!impl->ydot.allFinite()) return 1;
+  view(ydot) = impl->ydot;
+  return 0;
+}
+
+int quadCallback(realtype t, N_Vector y, N_Vector qdot, void* user) {
+  auto* impl = static_cast<Impl*>(user);
+  impl->y = view(y);
+  try {
+    if (!impl->system->quadrature(t, impl->y, impl->quad)) return 1;
+  } catch (const std::exception& e) {
+    impl->last_error = e.what();
+    return -1;
+  }
+  view(qdot) = impl->quad;
+  return 0;
+}
+
+int jacCallback(realtype t, N_Vector y, N_Vector, SUNMatrix jac, void* user, N_Vector, N_Vector, N_Vector) {
+  auto* impl = static_cast<Impl*>(user);
+  impl->y = view(y);
+  const long n = SUNDenseMatrix_Rows(jac);
+  Eigen::Map<Matrix> j(SUNDenseMatrix_Data(jac), n, n);
+  try {
+    return impl->system->jacobian(t, impl->y, j) ? 0 : 1;
+  } catch (const std::exception& e) {
+    impl->last_error = e.what();
+    return -1;
+  }
+}
+
+int projCallback(realtype t, N_Vector ycur, N_Vector corr, realtype, N_Vector, void* user) {
+  auto* impl = static_cast<Impl*>(user);
+  impl->y = view(ycur);
+  Vector projected = impl->y;
+  try {
+    if (!impl->system->project(t, projected)) return 1;
+  } catch (const std::exception& e) {
+    impl->last_error = e.what();
+    return -1;
+  }
+  view(corr) = projected - impl->y;
+  return 0;
+}
+
+void errCallback(int, const char*, const char*, char* msg, void* user) {
+  static_cast<Impl*>(user)->solver_error = msg;
+}
+
+/// RAII for the CVODES objects of one integration.
+struct CvodesRun {
+  void* mem = nullptr;
+  N_Vector y = nullptr, q = nullptr, dky = nullptr;
+  SUNMatrix matrix = nullptr;
+  SUNLinearSolver solver = nullptr;
+  ~CvodesRun() {
+    if (solver) SUNLinSolFree(solver);
+    if (matrix) SUNMatDestroy(matrix);
+    if (y) N_VDestroy(y);
+    if (q) N_VDestroy(q);
+    if (dky) N_VDestroy(dky);
+    if (mem) CVodeFree(&mem);
+  }
+};
+}  // namespace
+
+CvodesIntegrator::CvodesIntegrator() : impl_(new Impl) {
+  if (SUNContext_Create(nullptr, &impl_->context) != 0) throw MorphError("SUNDIALS: cannot create a context");
+}
+
+CvodesIntegrator::~CvodesIntegrator() { SUNContext_Free(&impl_->context); }
+
+IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, double t1, const Vector& y0,
+                                               const std::vector<double>& grid, const IntegratorSettings& settings,
+                                               DenseTrajectory* record, const std::atomic<bool>* cancel) {
+  const int n = system.dimension(), nq = system.quadratureDimension();
+  const double direction = t1 >= t0 ? 1.0 : -1.0;
+  Impl& impl = *impl_;
+  impl.system = &system;
+  impl.y.resize(n);
+  impl.ydot.resize(n);
+  impl.quad.resize(nq);
+  impl.blow_up_bound = settings.blow_up_bound;
+  impl.last_error.clear();
+  impl.solver_error.clear();
+  impl.rhs_evaluations = 0;
+
+  IntegrationOutcome out;
+  out.time_reached = t0;
+  out.final_state = y0;
+  out.quadrature = Vector::Zero(nq);
+  auto fail = [&](const std::string& what) {
+    out.status = IntegrationStatus::kFailed;
+    out.message = what + (impl.last_error.empty() ? (impl.solver_error.empty() ? "" : ": " + impl.solver_error)
+                                                   : ": " + impl.last_error);
+    return out;
+  };
+  if (record) { record->clear(); *record = DenseTrajectory(n); }
+
+  CvodesRun run;
+  run.y = N_VNew_Serial(n, impl.context);
+  run.dky = N_VNew_Serial(n, impl.context);
+  view(run.y) = y0;
+  run.mem = CVodeCreate(CV_BDF, impl.context);
+  if (!run.mem) return fail("CVodeCreate failed");
+  CVodeSetErrHandlerFn(run.mem, errCallback, &impl);
+  if (CVodeInit(run.mem, rhsCallback, t0, run.y) != CV_SUCCESS) return fail("CVodeInit failed");
+  CVodeSetUserData(run.mem, &impl);
+  CVodeSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
+  CVodeSetMaxStep(run.mem, settings.max_step);
+  CVodeSetMaxNumSteps(run.mem, settings.max_steps);
+  run.matrix = SUNDenseMatrix(n, n, impl.context);
+  run.solver = SUNLinSol_Dense(run.y, run.matrix, impl.context);
+  CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
+  if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
+  if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
+  if (nq > 0) {
+    run.q = N_VNew_Serial(nq, impl.context);
+    N_VConst(0.0, run.q);
+    CVodeQuadInit(run.mem, quadCallback, run.q);
+  }
+
+  // Stop times strictly between t0 and t1 in the direction of integration, then t1.
+  std::vector<double> stops;
+  for (double g : grid)
+    if ((g - t0) * direction > 1e-12 && (t1 - g) * direction > 1e-12) stops.push_back(g);
+  if (direction < 0) std::reverse(stops.begin(), stops.end());
+  stops.push_back(t1);
+
+  Vector y_now = y0;
+  system.onStep(t0, y_now, true);
+  // Knots in integration order; a backward run is reversed into the record at the end.
+  std::vector<double> knot_t;
+  std::vector<double> knot_y, knot_d;
+  auto keep = [&](double tk, const Vector& yk, const Eigen::Ref<const Vector>& dk) {
+    knot_t.push_back(tk);
+    knot_y.insert(knot_y.end(), yk.data(), yk.data() + n);
+    knot_d.insert(knot_d.end(), dk.data(), dk.data() + n);
+  };
+  if (record) {
+    if (!system.rhs(t0, y_now, impl.ydot)) return fail("the right-hand side failed at the initial time");
+    keep(t0, y_now, impl.ydot);
+  }
+  size_t next = 0;
+  CVodeSetStopTime(run.mem, stops[0]);
+  double t = t0;
+  while (true) {
+    if (cancel && cancel->load(std::memory_order_relaxed)) {
+      out.status = IntegrationStatus::kCancelled;
+      out.message = "cancelled";
+      return out;
+    }
+    const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
+    if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
+    ++out.steps;
+    y_now = view(run.y);
+    const bool on_grid = std::abs(t - stops[next]) <= 1e-12 * std::max(1.0, std::abs(t1));
+    if (on_grid) t = stops[next];
+    system.onStep(t, y_now, on_grid);
+    if (record) {
+      CVodeGetDky(run.mem, t, 1, run.dky);
+      keep(t, y_now, view(run.dky));
+    }
+    out.time_reached = t;
+    if (on_grid) {
+      if (++next == stops.size()) break;
+      CVodeSetStopTime(run.mem, stops[next]);
+    }
+  }
+  if (record) {
+    record->reserve(static_cast<int>(knot_t.size()));
+    for (size_t i = 0; i < knot_t.size(); ++i) {
+      const size_t k = direction > 0 ? i : knot_t.size() - 1 - i;
+      record->append(knot_t[k], Eigen::Map<const Vector>(knot_y.data() + k * n, n),
+                     Eigen::Map<const Vector>(knot_d.data() + k * n, n));
+    }
+  }
+  out.final_state = y_now;
+  if (nq > 0) {
+    double tq = 0.0;
+    CVodeGetQuad(run.mem, &tq, run.q);
+    out.quadrature = view(run.q);
+  }
+  out.rhs_evaluations = impl.rhs_evaluations;
+  if (std::getenv("MORPH_DEBUG_INTEGRATOR")) {
+    long nje = 0, nni = 0;
+    CVodeGetNumJacEvals(run.mem, &nje);
+    CVodeGetNumNonlinSolvIters(run.mem, &nni);
+    std::fprintf(stderr, "integrate n=%d [%g -> %g]: steps %ld rhs %ld jac %ld newton %ld\n", n, t0, t1, out.steps,
+                 impl.rhs_evaluations, nje, nni);
+  }
+  return out;
+}
+
+}  // namespace marionette_morph

@@ -1,0 +1,67 @@
+#include "marionette_morph/integration/dense_trajectory.hpp"
+
+#include <algorithm>
+
+namespace marionette_morph {
+
+int findSegment(const std::vector<double>& times, double t, int hint) {
+  const int n = static_cast<int>(times.size());
+  if (n < 2) return 0;
+  int k = std::clamp(hint, 0, n - 2);
+  if (t >= times[k] && t <= times[k + 1]) return k;
+  if (k + 2 < n && t >= times[k + 1] && t <= times[k + 2]) return k + 1;
+  const auto it = std::upper_bound(times.begin(), times.end(), t);
+  return std::clamp(static_cast<int>(it - times.begin()) - 1, 0, n - 2);
+}
+
+void DenseTrajectory::reserve(int knots) {
+  times_.reserve(knots);
+  values_.reserve(static_cast<size_t>(knots) * dimension_);
+  derivatives_.reserve(static_cast<size_t>(knots) * dimension_);
+}
+
+void DenseTrajectory::append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot) {
+  if (!times_.empty() && t <= times_.back()) {
+    if (t < times_.back()) throw MorphError("DenseTrajectory: knot times must increase");
+    times_.pop_back();
+    values_.resize(values_.size() - dimension_);
+    derivatives_.resize(derivatives_.size() - dimension_);
+  }
+  times_.push_back(t);
+  values_.insert(values_.end(), y.data(), y.data() + dimension_);
+  derivatives_.insert(derivatives_.end(), ydot.data(), ydot.data() + dimension_);
+}
+
+int DenseTrajectory::segment(double t) const {
+  last_segment_ = findSegment(times_, t, last_segment_);
+  return last_segment_;
+}
+
+void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y) const {
+  if (times_.size() == 1) { y = knotValue(0); return; }
+  const int k = segment(t);
+  const double t0 = times_[k], h = times_[k + 1] - t0;
+  const double s = std::clamp((t - t0) / h, 0.0, 1.0);
+  const double s2 = s * s, s3 = s2 * s;
+  const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
+  y = h00 * knotValue(k) + (h10 * h) * knotDerivative(k) + h01 * knotValue(k + 1) + (h11 * h) * knotDerivative(k + 1);
+}
+
+void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y, Eigen::Ref<Vector> ydot) const {
+  if (times_.size() == 1) { y = knotValue(0); ydot = knotDerivative(0); return; }
+  evaluate(t, y);
+  const int k = last_segment_;
+  const double t0 = times_[k], h = times_[k + 1] - t0;
+  const double s = std::clamp((t - t0) / h, 0.0, 1.0);
+  const double s2 = s * s;
+  const double d00 = (6 * s2 - 6 * s) / h, d10 = 3 * s2 - 4 * s + 1, d01 = (-6 * s2 + 6 * s) / h, d11 = 3 * s2 - 2 * s;
+  ydot = d00 * knotValue(k) + d10 * knotDerivative(k) + d01 * knotValue(k + 1) + d11 * knotDerivative(k + 1);
+}
+
+Vector DenseTrajectory::operator()(double t) const {
+  Vector y(dimension_);
+  evaluate(t, y);
+  return y;
+}
+
+}  // namespace marionette_morph

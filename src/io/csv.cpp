@@ -1,0 +1,86 @@
+#include "marionette_morph/io/csv.hpp"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace marionette_morph {
+
+namespace {
+std::vector<std::string> splitFields(const std::string& line) {
+  std::vector<std::string> fields;
+  std::string field;
+  std::stringstream ss(line);
+  while (std::getline(ss, field, ',')) {
+    const size_t b = field.find_first_not_of(" \t\r");
+    const size_t e = field.find_last_not_of(" \t\r");
+    fields.push_back(b == std::string::npos ? "" : field.substr(b, e - b + 1));
+  }
+  if (!line.empty() && line.back() == ',') fields.push_back("");
+  return fields;
+}
+}  // namespace
+
+SourceMotion readSourceCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw MorphError(path + ": cannot open the source file (" + std::strerror(errno) + ")");
+  SourceMotion motion;
+  motion.origin = path;
+  std::string line;
+  int line_number = 0;
+  std::vector<std::string> header;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    header = splitFields(line);
+    break;
+  }
+  if (header.empty()) throw MorphError(path + ": the file is empty (expected a header 'time,<joint>,...')");
+  const int header_line = line_number;
+  if (header[0] != "time")
+    throw MorphError(path + ":" + std::to_string(header_line) + ": first column must be 'time', found '" + header[0] + "'");
+  if (header.size() < 2) throw MorphError(path + ":" + std::to_string(header_line) + ": no joint columns after 'time'");
+  motion.joints.assign(header.begin() + 1, header.end());
+  for (size_t j = 0; j < motion.joints.size(); ++j) {
+    if (motion.joints[j].empty())
+      throw MorphError(path + ":" + std::to_string(header_line) + ": column " + std::to_string(j + 2) + " has no name");
+    for (size_t i = 0; i < j; ++i)
+      if (motion.joints[i] == motion.joints[j])
+        throw MorphError(path + ":" + std::to_string(header_line) + ": column '" + motion.joints[j] + "' appears twice");
+  }
+  std::vector<std::vector<double>> rows;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
+    const std::vector<std::string> fields = splitFields(line);
+    const std::string at = path + ":" + std::to_string(line_number) + ": ";
+    if (fields.size() != header.size())
+      throw MorphError(at + "expected " + std::to_string(header.size()) + " fields, found " + std::to_string(fields.size()));
+    std::vector<double> row(fields.size());
+    for (size_t j = 0; j < fields.size(); ++j) {
+      const char* text = fields[j].c_str();
+      char* end = nullptr;
+      row[j] = std::strtod(text, &end);
+      if (fields[j].empty() || *end != '\0')
+        throw MorphError(at + "field '" + header[j] + "': '" + fields[j] + "' is not a number");
+      if (!std::isfinite(row[j])) throw MorphError(at + "field '" + header[j] + "': value is not finite (" + fields[j] + ")");
+    }
+    if (!rows.empty() && !(row[0] > rows.back()[0]))
+      throw MorphError(at + "field 'time': " + fields[0] + " is not after the previous sample's time (" +
+                       std::to_string(rows.back()[0]) + "): times must strictly increase");
+    rows.push_back(std::move(row));
+  }
+  if (rows.size() < 2)
+    throw MorphError(path + ": needs at least two samples, found " + std::to_string(rows.size()));
+  motion.positions.resize(rows.size(), motion.joints.size());
+  for (size_t k = 0; k < rows.size(); ++k) {
+    motion.times.push_back(rows[k][0]);
+    for (size_t j = 0; j < motion.joints.size(); ++j) motion.positions(k, j) = rows[k][j + 1];
+  }
+  return motion;
+}
+
+}  // namespace marionette_morph

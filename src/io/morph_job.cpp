@@ -1,0 +1,150 @@
+#include "marionette_morph/io/morph_job.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+
+#include "marionette_morph/core/paper_arm.hpp"
+
+namespace marionette_morph {
+
+std::vector<std::string> builtinModelNames() { return {"paper_arm"}; }
+
+std::shared_ptr<const Model> makeModel(const std::string& name) {
+  if (name == "paper_arm") return std::make_shared<const Model>(paperArmDescription());
+  std::string known;
+  for (const std::string& n : builtinModelNames()) known += (known.empty() ? "" : ", ") + n;
+  throw MorphError("unknown model '" + name + "' (known models: " + known + ")");
+}
+
+std::string defaultConfigPath(const std::string& model_name) {
+  return std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config/" + model_name + ".yaml";
+}
+
+namespace {
+/// Reads a {name: weight} mapping into a vector over `names`; every name is required.
+Vector namedWeights(const YAML::Node& node, const std::vector<std::string>& names, const std::string& where) {
+  if (!node || !node.IsMap()) throw MorphError(where + ": missing (a mapping of variable name to weight)");
+  Vector w(names.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (!node[names[i]]) throw MorphError(where + ": no weight for '" + names[i] + "'");
+    try {
+      w[i] = node[names[i]].as<double>();
+    } catch (const YAML::Exception&) {
+      throw MorphError(where + "." + names[i] + ": not a number");
+    }
+    if (!std::isfinite(w[i]) || w[i] < 0) throw MorphError(where + "." + names[i] + ": must be a finite weight >= 0");
+  }
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    if (std::find(names.begin(), names.end(), key) == names.end())
+      throw MorphError(where + ": unknown variable '" + key + "'");
+  }
+  return w;
+}
+}  // namespace
+
+MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path) {
+  MorphConfig config;
+  config.model = makeModel(model_name);
+  const Model& model = *config.model;
+  const std::string path = config_path.empty() ? defaultConfigPath(model_name) : config_path;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw MorphError(path + ": cannot read the configuration file");
+  } catch (const YAML::Exception& e) {
+    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  try {
+    if (root["model"] && root["model"].as<std::string>() != model_name)
+      throw MorphError(path + ": configuration is for model '" + root["model"].as<std::string>() + "', not '" + model_name + "'");
+    const YAML::Node map = root["map"];
+    if (!map) throw MorphError(path + ": missing 'map'");
+    config.map.name = map["name"] ? map["name"].as<std::string>() : model_name + "_map";
+    for (const auto& j : map["joints"]) {
+      JointMapEntry e;
+      if (!j["target"] || !j["source"]) throw MorphError(path + ": map.joints: each entry needs 'target' and 'source'");
+      e.target = j["target"].as<std::string>();
+      e.source = j["source"].as<std::string>();
+      if (j["scale"]) e.scale = j["scale"].as<double>();
+      if (j["offset"]) e.offset = j["offset"].as<double>();
+      config.map.joints.push_back(e);
+    }
+    const YAML::Node w = root["weights"];
+    if (!w) throw MorphError(path + ": missing 'weights'");
+    std::vector<std::string> velocity_names;
+    for (const std::string& n : model.configurationNames()) velocity_names.push_back(n + "_dot");
+    const Vector position = namedWeights(w["position"], model.configurationNames(), path + ": weights.position");
+    const Vector velocity = namedWeights(w["velocity"], velocity_names, path + ": weights.velocity");
+    config.weights.state.resize(model.numState());
+    config.weights.state << position, velocity;
+    config.weights.input = namedWeights(w["input"], model.inputNames(), path + ": weights.input");
+    if ((config.weights.input.array() <= 0).any()) throw MorphError(path + ": weights.input: every input weight must be > 0");
+    config.weights.terminal = config.weights.state;
+    if (w["terminal_scale"]) config.weights.terminal *= w["terminal_scale"].as<double>();
+    if (root["output_rate"]) config.output_rate = root["output_rate"].as<double>();
+    if (!(config.output_rate > 0 && std::isfinite(config.output_rate))) throw MorphError(path + ": output_rate must be > 0");
+    if (root["optimizer"]) applyOptions(root["optimizer"], config.options, path + ": optimizer");
+  } catch (const YAML::Exception& e) {
+    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  return config;
+}
+
+MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
+  const Model& model = *config.model;
+  const Matrix configurations = mapConfigurations(model, config.map, motion);
+  MorphProblem problem;
+  problem.model = config.model;
+  problem.desired = std::make_shared<const DesiredTrajectory>(model, motion.times, configurations);
+  problem.weights = config.weights;
+  problem.start_time = motion.times.front();
+  problem.end_time = motion.times.back();
+  problem.initial_state = model.restState();
+  problem.grid = uniformGrid(problem.start_time, problem.end_time, 1.0 / config.output_rate);
+  problem.validate();
+  return problem;
+}
+
+SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory) {
+  const Model& model = *problem.model;
+  const int n = static_cast<int>(problem.grid.size()), nx = model.numState(), nu = model.numInput(),
+            nq = model.numConfiguration(), ns = model.numStrings();
+  SampledResult s;
+  s.times = problem.grid;
+  s.states.resize(n, nx);
+  s.inputs.resize(n, nu);
+  s.tensions.resize(n, ns);
+  s.desired_states.resize(n, nx);
+  s.desired_inputs.resize(n, nu);
+  s.pushing_intervals.resize(ns);
+  ModelData data(model);
+  Vector x(nx), u(nu), xd(nx), ud(nu);
+  Vector squared = Vector::Zero(nq);
+  for (int k = 0; k < n; ++k) {
+    const double t = problem.grid[k];
+    trajectory.x.evaluate(t, x);
+    trajectory.u.evaluate(t, u);
+    problem.desired->evaluate(t, xd, ud);
+    computeDynamics(model, data, x, u);
+    s.states.row(k) = x.transpose();
+    s.inputs.row(k) = u.transpose();
+    s.tensions.row(k) = data.tension.transpose();
+    s.desired_states.row(k) = xd.transpose();
+    s.desired_inputs.row(k) = ud.transpose();
+    squared += (x.head(nq) - xd.head(nq)).cwiseAbs2();
+    if (ns > 0) s.max_loop_residual = std::max(s.max_loop_residual, constraintResidual(model, x.head(nq)).lpNorm<Eigen::Infinity>());
+    for (int j = 0; j < ns; ++j) {
+      if (data.tension[j] >= 0.0) continue;
+      auto& intervals = s.pushing_intervals[j];
+      if (!intervals.empty() && k > 0 && intervals.back().second == problem.grid[k - 1]) intervals.back().second = t;
+      else intervals.emplace_back(t, t);
+    }
+  }
+  s.rms_position_error = (squared / n).cwiseSqrt();
+  return s;
+}
+
+}  // namespace marionette_morph

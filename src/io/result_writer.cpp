@@ -1,0 +1,157 @@
+#include "marionette_morph/io/result_writer.hpp"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+namespace marionette_morph {
+
+namespace {
+std::string temporaryName(const std::string& path) { return path + ".tmp" + std::to_string(::getpid()); }
+
+std::string number(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream s;
+  s << std::setprecision(12) << v;
+  return s.str();
+}
+
+std::string quoted(const std::string& text) {
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"' || c == '\\') out += '\\';
+    if (c == '\n') { out += "\\n"; continue; }
+    out += c;
+  }
+  return out + "\"";
+}
+
+void writeTable(std::ostringstream& out, const std::vector<std::string>& header, const std::vector<double>& times,
+                const std::vector<const Matrix*>& blocks) {
+  for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
+  out << "\n" << std::setprecision(12);
+  for (size_t k = 0; k < times.size(); ++k) {
+    out << times[k];
+    for (const Matrix* m : blocks)
+      for (int j = 0; j < m->cols(); ++j) out << "," << (*m)(k, j);
+    out << "\n";
+  }
+}
+
+std::vector<std::string> stateInputHeader(const Model& model) {
+  std::vector<std::string> h{"time"};
+  for (const std::string& n : model.configurationNames()) h.push_back(n);
+  for (const std::string& n : model.configurationNames()) h.push_back(n + "_dot");
+  for (const std::string& n : model.inputNames()) h.push_back(n);
+  return h;
+}
+}  // namespace
+
+void checkWritable(const std::string& path) {
+  const std::string tmp = temporaryName(path);
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  if (!f) throw MorphError(path + ": cannot write the output file (" + std::strerror(errno) + ")");
+  std::fclose(f);
+  std::remove(tmp.c_str());
+}
+
+void writeFileAtomically(const std::string& path, const std::string& text) {
+  const std::string tmp = temporaryName(path);
+  {
+    std::ofstream out(tmp);
+    if (!out) throw MorphError(path + ": cannot write the output file (" + std::strerror(errno) + ")");
+    out << text;
+    out.close();
+    if (!out) {
+      std::remove(tmp.c_str());
+      throw MorphError(path + ": writing failed");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw MorphError(path + ": cannot move the output into place (" + std::strerror(errno) + ")");
+  }
+}
+
+void writeResultCsv(const std::string& path, const Model& model, const SampledResult& s) {
+  std::vector<std::string> header = stateInputHeader(model);
+  for (const std::string& n : model.stringNames()) header.push_back(n + "_tension");
+  std::ostringstream out;
+  writeTable(out, header, s.times, {&s.states, &s.inputs, &s.tensions});
+  writeFileAtomically(path, out.str());
+}
+
+void writeDesiredCsv(const std::string& path, const Model& model, const SampledResult& s) {
+  std::ostringstream out;
+  writeTable(out, stateInputHeader(model), s.times, {&s.desired_states, &s.desired_inputs});
+  writeFileAtomically(path, out.str());
+}
+
+void writeReportJson(const std::string& path, const Model& model, const std::string& source, const SolverResult& r,
+                     const SampledResult& s) {
+  std::ostringstream j;
+  j << "{\n";
+  j << "  \"model\": " << quoted(model.name()) << ",\n";
+  j << "  \"source\": " << quoted(source) << ",\n";
+  j << "  \"iterations\": " << r.iterations << ",\n";
+  j << "  \"converged\": " << (r.converged() ? "true" : "false") << ",\n";
+  j << "  \"status\": " << quoted(toString(r.status)) << ",\n";
+  j << "  \"message\": " << quoted(r.message) << ",\n";
+  j << "  \"final_cost\": " << number(r.cost) << ",\n";
+  j << "  \"wall_time_s\": " << number(r.wall_time_s) << ",\n";
+  j << "  \"horizon_s\": " << number(s.times.back() - s.times.front()) << ",\n";
+  j << "  \"samples\": " << s.times.size() << ",\n";
+  j << "  \"max_loop_residual_m\": " << number(s.max_loop_residual) << ",\n";
+  j << "  \"rms_tracking_error\": {";
+  for (int i = 0; i < model.numConfiguration(); ++i)
+    j << (i ? ", " : "") << quoted(model.configurationNames()[i]) << ": " << number(s.rms_position_error[i]);
+  j << "},\n  \"strings\": [";
+  for (int k = 0; k < model.numStrings(); ++k) {
+    j << (k ? "," : "") << "\n    {\"name\": " << quoted(model.stringNames()[k])
+      << ", \"min_tension_n\": " << number(s.tensions.col(k).minCoeff())
+      << ", \"max_tension_n\": " << number(s.tensions.col(k).maxCoeff()) << ", \"pushing_intervals_s\": [";
+    for (size_t i = 0; i < s.pushing_intervals[k].size(); ++i)
+      j << (i ? ", " : "") << "[" << number(s.pushing_intervals[k][i].first) << ", "
+        << number(s.pushing_intervals[k][i].second) << "]";
+    j << "]}";
+  }
+  j << "\n  ],\n  \"history\": [";
+  for (size_t i = 0; i < r.history.size(); ++i) {
+    const IterationReport& h = r.history[i];
+    j << (i ? "," : "") << "\n    {\"iteration\": " << h.iteration << ", \"cost\": " << number(h.cost)
+      << ", \"descent\": " << number(h.descent) << ", \"method\": " << quoted(toString(h.method))
+      << ", \"step\": " << number(h.step) << ", \"line_search_trials\": " << h.line_search_trials
+      << ", \"elapsed_s\": " << number(h.elapsed_s);
+    if (!h.note.empty()) j << ", \"note\": " << quoted(h.note);
+    j << "}";
+  }
+  j << "\n  ]\n}\n";
+  writeFileAtomically(path, j.str());
+}
+
+void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& s) {
+  const int nq = model.numConfiguration();
+  std::ostringstream out;
+  const int np = static_cast<int>(drawingPoints(model, s.states.row(0).head(nq).transpose()).size());
+  out << "time,which";
+  for (int p = 0; p < np; ++p) out << ",p" << p << "_x,p" << p << "_y,p" << p << "_z";
+  out << "\n" << std::setprecision(9);
+  for (size_t k = 0; k < s.times.size(); ++k) {
+    for (int which = 0; which < 2; ++which) {
+      const Matrix& m = which == 0 ? s.states : s.desired_states;
+      const std::vector<Vector3> pts = drawingPoints(model, m.row(k).head(nq).transpose());
+      out << s.times[k] << "," << (which == 0 ? "result" : "desired");
+      for (const Vector3& p : pts) out << "," << p.x() << "," << p.y() << "," << p.z();
+      out << "\n";
+    }
+  }
+  writeFileAtomically(path, out.str());
+}
+
+}  // namespace marionette_morph

@@ -1,0 +1,82 @@
+#include <cmath>
+#include <set>
+
+#include "marionette_morph/mapping/source_map.hpp"
+
+namespace marionette_morph {
+
+int SourceMotion::jointIndex(const std::string& name) const {
+  for (size_t i = 0; i < joints.size(); ++i)
+    if (joints[i] == name) return static_cast<int>(i);
+  return -1;
+}
+
+void validateSourceMotion(const SourceMotion& m) {
+  const std::string where = m.origin.empty() ? "source motion" : m.origin;
+  if (m.joints.empty()) throw MorphError(where + ": no joints");
+  std::set<std::string> seen;
+  for (const std::string& j : m.joints) {
+    if (j.empty()) throw MorphError(where + ": a joint has an empty name");
+    if (!seen.insert(j).second) throw MorphError(where + ": joint '" + j + "' appears twice");
+  }
+  if (m.times.size() < 2) throw MorphError(where + ": needs at least two samples, has " + std::to_string(m.times.size()));
+  if (m.positions.rows() != static_cast<long>(m.times.size()) || m.positions.cols() != static_cast<long>(m.joints.size()))
+    throw MorphError(where + ": the positions table does not match the times and joints");
+  for (size_t k = 0; k < m.times.size(); ++k) {
+    if (!std::isfinite(m.times[k])) throw MorphError(where + ": sample " + std::to_string(k) + ": time is not finite");
+    if (k > 0 && !(m.times[k] > m.times[k - 1]))
+      throw MorphError(where + ": sample " + std::to_string(k) + ": time " + std::to_string(m.times[k]) +
+                       " does not increase (previous " + std::to_string(m.times[k - 1]) + ")");
+    for (size_t j = 0; j < m.joints.size(); ++j)
+      if (!std::isfinite(m.positions(k, j)))
+        throw MorphError(where + ": sample " + std::to_string(k) + ": joint '" + m.joints[j] + "' is not finite");
+  }
+}
+
+void validateMap(const Model& model, const SourceMapDescription& map, const SourceMotion& motion) {
+  std::set<std::string> targets;
+  for (const JointMapEntry& e : map.joints) {
+    const int idx = model.configurationIndex(e.target);
+    if (idx < 0 || idx >= model.numDynamic())
+      throw MorphError("map '" + map.name + "': '" + e.target + "' is not a joint of model '" + model.name() + "'");
+    if (!targets.insert(e.target).second) throw MorphError("map '" + map.name + "': joint '" + e.target + "' is mapped twice");
+    if (motion.jointIndex(e.source) < 0)
+      throw MorphError((motion.origin.empty() ? "source motion" : motion.origin) + ": missing joint '" + e.source +
+                       "' (needed by map '" + map.name + "' for '" + e.target + "')");
+    if (!std::isfinite(e.scale) || !std::isfinite(e.offset))
+      throw MorphError("map '" + map.name + "': scale/offset of '" + e.target + "' is not finite");
+  }
+}
+
+void placeStringsAboveHooks(const Model& model, Vector& q) {
+  const int nb = model.numBodies();
+  const std::vector<Vector3> points = drawingPoints(model, q);
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const Vector3& hook = points[nb + 2 * s];
+    Vector3 anchor = model.description().strings[s].anchor_constants;
+    const std::array<int, 3>& idx = model.stringAnchorIndex(s);
+    for (int a = 0; a < 3; ++a)
+      if (idx[a] >= 0) {
+        q[idx[a]] = hook[a];
+        anchor[a] = hook[a];
+      }
+    q[model.stringLengthIndex(s)] = (hook - anchor).norm();
+  }
+}
+
+Matrix mapConfigurations(const Model& model, const SourceMapDescription& map, const SourceMotion& motion) {
+  validateSourceMotion(motion);
+  validateMap(model, map, motion);
+  const Vector rest = model.restState().head(model.numConfiguration());
+  Matrix out(motion.times.size(), model.numConfiguration());
+  for (size_t k = 0; k < motion.times.size(); ++k) {
+    Vector q = rest;
+    for (const JointMapEntry& e : map.joints)
+      q[model.configurationIndex(e.target)] = e.scale * motion.positions(k, motion.jointIndex(e.source)) + e.offset;
+    placeStringsAboveHooks(model, q);
+    out.row(k) = q.transpose();
+  }
+  return out;
+}
+
+}  // namespace marionette_morph

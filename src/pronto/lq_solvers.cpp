@@ -1,0 +1,339 @@
+#include "marionette_morph/pronto/lq_solvers.hpp"
+
+#include <Eigen/Cholesky>
+
+namespace marionette_morph {
+
+// ---------------------------------------------------------------------------
+LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate)
+    : problem_(problem), iterate_(iterate), cost_(problem), data_(*problem.model),
+      cached_time_(std::numeric_limits<double>::quiet_NaN()) {
+  x.resize(problem.model->numState());
+  u.resize(problem.model->numInput());
+}
+
+void LocalModel::at(double t) {
+  if (t == cached_time_) return;
+  iterate_.x.evaluate(t, x);
+  iterate_.u.evaluate(t, u);
+  computeDynamicsDerivatives(*problem_.model, data_, x, u);
+  A = data_.A;
+  B = data_.B;
+  cost_.runningGradient(t, x, u, a, b);
+  cached_time_ = t;
+}
+
+void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate) {
+  const int nx = problem_.model->numState(), nu = problem_.model->numInput();
+  SplineBuilder table(nx * nx + nx * nu);
+  ModelData second(*problem_.model);
+  Vector packed(nx * nx + nx * nu), q(nx);
+  for (double t : problem_.grid) {
+    at(t);
+    costate.evaluate(t, q);
+    computeDynamicsSecondDerivatives(*problem_.model, second, x, u, q);
+    packed.head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);
+    packed.tail(nx * nu) = Eigen::Map<const Vector>(second.hess_xu.data(), nx * nu);
+    table.add(t, packed);
+  }
+  newton_table_ = table.build();
+  cached_time_ = std::numeric_limits<double>::quiet_NaN();
+}
+
+void LocalModel::newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const {
+  const int nx = problem_.model->numState(), nu = problem_.model->numInput();
+  newton_buffer_.resize(newton_table_.dimension());
+  newton_table_.evaluate(t, newton_buffer_);
+  hess_xx = Eigen::Map<const Matrix>(newton_buffer_.data(), nx, nx);
+  hess_xu = Eigen::Map<const Matrix>(newton_buffer_.data() + nx * nx, nx, nu);
+}
+
+// ---------------------------------------------------------------------------
+void FeedbackGain::evaluate(double t, Matrix& k) const {
+  buffer_.resize(rows_ * cols_);
+  packed_.evaluate(t, buffer_);
+  k = Eigen::Map<const Matrix>(buffer_.data(), rows_, cols_);
+}
+
+void FeedbackGain::evaluate(double t, Matrix& k, Matrix& k_dot) const {
+  packed_.evaluate(t, &buffer_, &rate_buffer_, nullptr);
+  k = Eigen::Map<const Matrix>(buffer_.data(), rows_, cols_);
+  k_dot = Eigen::Map<const Matrix>(rate_buffer_.data(), rows_, cols_);
+}
+
+void packSymmetric(const Matrix& p, Eigen::Ref<Vector> packed) {
+  int k = 0;
+  for (int j = 0; j < p.cols(); ++j)
+    for (int i = 0; i <= j; ++i) packed[k++] = p(i, j);
+}
+
+void unpackSymmetric(const Eigen::Ref<const Vector>& packed, Matrix& p) {
+  int k = 0;
+  for (int j = 0; j < p.cols(); ++j)
+    for (int i = 0; i <= j; ++i) p(i, j) = p(j, i) = packed[k++];
+}
+
+namespace {
+
+int packedSize(int n) { return n * (n + 1) / 2; }
+
+
+LqOutcome outcomeOf(const IntegrationOutcome& run, const char* what) {
+  LqOutcome out;
+  out.ok = run.ok();
+  out.cancelled = run.status == IntegrationStatus::kCancelled;
+  if (!out.ok) out.message = std::string(what) + ": " + run.message;
+  return out;
+}
+
+// -Pr' = A'Pr + Pr A - Pr B Rr^-1 B' Pr + Qr
+class RegulatorRiccati : public OdeSystem {
+ public:
+  RegulatorRiccati(LocalModel& local, const SolverOptions& o)
+      : gains_(local.problem().model->numInput() * local.problem().model->numState()),
+        local_(local), n_(local.problem().model->numState()), p_(n_, n_), pdot_(n_, n_) {
+    const CostWeights& w = local.problem().weights;
+    q_ = (w.state * o.regulator_state_scale).asDiagonal();
+    r_inv_ = (w.input * o.regulator_input_scale).cwiseInverse();
+  }
+  int dimension() const override { return packedSize(n_); }
+  bool rhs(double t, const Vector& y, Vector& ydot) override {
+    local_.at(t);
+    unpackSymmetric(y, p_);
+    const Matrix bp = local_.B.transpose() * p_;
+    pdot_.noalias() = -(local_.A.transpose() * p_);
+    pdot_ += pdot_.transpose().eval();
+    pdot_.noalias() += bp.transpose() * r_inv_.asDiagonal() * bp;
+    pdot_ -= q_;
+    ydot.resize(dimension());
+    packSymmetric(pdot_, ydot);
+    return true;
+  }
+  void onStep(double t, const Vector& y, bool on_grid) override {
+    if (!on_grid || t > local_.problem().end_time) return;  // gains sampled on the grid
+    local_.at(t);
+    unpackSymmetric(y, p_);
+    const Matrix k = r_inv_.asDiagonal() * (local_.B.transpose() * p_);
+    gains_.add(t, Eigen::Map<const Vector>(k.data(), k.size()));
+  }
+  SplineBuilder gains_;
+
+ private:
+  LocalModel& local_;
+  int n_;
+  Matrix q_, p_, pdot_;
+  Vector r_inv_;
+};
+
+// -q' = (A - B K)' q + a - K' b
+class ProjectedCostate : public OdeSystem {
+ public:
+  ProjectedCostate(LocalModel& local, const FeedbackGain& gain) : local_(local), gain_(gain) {}
+  int dimension() const override { return local_.problem().model->numState(); }
+  bool rhs(double t, const Vector& y, Vector& ydot) override {
+    local_.at(t);
+    gain_.evaluate(t, k_);
+    ydot = -((local_.A - local_.B * k_).transpose() * y + local_.a - k_.transpose() * local_.b);
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector&, Eigen::Ref<Matrix> jac) override {
+    local_.at(t);
+    gain_.evaluate(t, k_);
+    jac = -(local_.A - local_.B * k_).transpose();
+    return true;
+  }
+
+ private:
+  LocalModel& local_;
+  const FeedbackGain& gain_;
+  Matrix k_;
+};
+
+/// The descent LQ weights at t: Qo = 2Q (+ Newton term), So (Newton term or 0),
+/// Ro = 2R; and the optimal gain and offset from the Riccati state (P, r):
+///   Ko = Ro^-1 (B'P + So'),  vo = Ro^-1 (B' r + b).
+class DescentWeights {
+ public:
+  DescentWeights(LocalModel& local, bool newton, bool identity) : local_(local), newton_(newton) {
+    const CostWeights& w = local.problem().weights;
+    n_ = local.problem().model->numState();
+    const int m = local.problem().model->numInput();
+    q_cost_ = identity ? Matrix::Identity(n_, n_) : Matrix((2.0 * w.state).asDiagonal());
+    ro_inv_ = identity ? Vector::Ones(m) : Vector((2.0 * w.input).cwiseInverse());
+    ro_ = ro_inv_.cwiseInverse().asDiagonal();
+    terminal_ = identity ? Matrix::Identity(n_, n_) : Matrix((2.0 * w.terminal).asDiagonal());
+    s_ = Matrix::Zero(n_, local.problem().model->numInput());
+    qo_ = q_cost_;
+    p_.resize(n_, n_);
+  }
+  int packed() const { return packedSize(n_); }
+  /// Linearization and weights at t (local.A, B, a, b are then valid).
+  void at(double t) {
+    local_.at(t);
+    if (newton_) {
+      local_.newtonTerms(t, hxx_, s_);
+      qo_ = q_cost_ + hxx_;
+    }
+  }
+  /// Ko and vo at the current time from the Riccati state y = (packed P, r).
+  void gains(const Eigen::Ref<const Vector>& y, Matrix& ko, Vector& vo) {
+    unpackSymmetric(y.head(packed()), p_);
+    ko = ro_inv_.asDiagonal() * (local_.B.transpose() * p_ + s_.transpose());
+    vo = ro_inv_.asDiagonal() * (local_.B.transpose() * y.tail(n_) + local_.b);
+  }
+  LocalModel& local() { return local_; }
+  const Matrix& qo() const { return qo_; }
+  const Matrix& ro() const { return ro_; }
+  const Matrix& p() const { return p_; }
+  const Matrix& terminal() const { return terminal_; }
+
+ private:
+  LocalModel& local_;
+  bool newton_;
+  int n_;
+  Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_;
+  Vector ro_inv_;
+};
+
+// -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b
+class DescentRiccati : public OdeSystem {
+ public:
+  explicit DescentRiccati(DescentWeights& weights) : w_(weights), n_(weights.local().problem().model->numState()) {}
+  int dimension() const override { return w_.packed() + n_; }
+  bool rhs(double t, const Vector& y, Vector& ydot) override {
+    w_.at(t);
+    w_.gains(y, ko_, vo_);
+    const LocalModel& l = w_.local();
+    pdot_.noalias() = -(l.A.transpose() * w_.p());
+    pdot_ += pdot_.transpose().eval();
+    pdot_.noalias() += ko_.transpose() * w_.ro() * ko_;
+    pdot_ -= w_.qo();
+    ydot.resize(dimension());
+    packSymmetric(pdot_, ydot.head(w_.packed()));
+    ydot.tail(n_) = -((l.A - l.B * ko_).transpose() * y.tail(n_) + l.a - ko_.transpose() * l.b);
+    return true;
+  }
+
+ private:
+  DescentWeights& w_;
+  int n_;
+  Matrix ko_, pdot_;
+  Vector vo_;
+};
+
+// z' = A z + B v, v = -Ko z - vo with (Ko, vo) from the stored Riccati solution;
+// quadrature a'z + b'v. Records v and its rate at every step.
+class DescentState : public OdeSystem {
+ public:
+  DescentState(DescentWeights& weights, const DenseTrajectory& riccati)
+      : v_out(weights.local().problem().model->numInput()), w_(weights), riccati_(riccati), y_(riccati.dimension()) {}
+  int dimension() const override { return w_.local().problem().model->numState(); }
+  void inputAt(double t, const Vector& z) {
+    w_.at(t);
+    riccati_.evaluate(t, y_);
+    w_.gains(y_, ko_, vo_);
+    v_ = -ko_ * z - vo_;
+  }
+  bool rhs(double t, const Vector& z, Vector& zdot) override {
+    inputAt(t, z);
+    zdot = w_.local().A * z + w_.local().B * v_;
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector& z, Eigen::Ref<Matrix> jac) override {
+    inputAt(t, z);
+    jac = w_.local().A - w_.local().B * ko_;
+    return true;
+  }
+  int quadratureDimension() const override { return 1; }
+  bool quadrature(double t, const Vector& z, Vector& integrand) override {
+    inputAt(t, z);
+    integrand.resize(1);
+    integrand[0] = w_.local().a.dot(z) + w_.local().b.dot(v_);
+    return true;
+  }
+  void onStep(double t, const Vector& z, bool) override {
+    // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time.
+    const double eps = 1e-6, start = w_.local().problem().start_time, end = w_.local().problem().end_time;
+    const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
+    inputAt(t_hi, z);
+    const Vector v_hi = v_;
+    inputAt(t_lo, z);
+    const Vector v_lo = v_;
+    inputAt(t, z);
+    const Vector z_dot = w_.local().A * z + w_.local().B * v_;
+    v_out.append(t, v_, (v_hi - v_lo) / (t_hi - t_lo) - ko_ * z_dot);
+  }
+  DenseTrajectory v_out;
+
+ private:
+  DescentWeights& w_;
+  const DenseTrajectory& riccati_;
+  Vector y_, vo_, v_;
+  Matrix ko_;
+};
+
+}  // namespace
+
+LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator,
+                         FeedbackGain& gain, const std::atomic<bool>* cancel) {
+  const MorphProblem& pb = local.problem();
+  const int n = pb.model->numState();
+  RegulatorRiccati system(local, options);
+  Matrix p_end = (pb.weights.terminal * options.regulator_state_scale).asDiagonal();
+  Vector y_end(packedSize(n));
+  packSymmetric(p_end, y_end);
+  // Start past T with the dynamics frozen at T, so Pr arrives at T near its stationary
+  // value: Kr then has no terminal boundary layer that the grid could not resolve.
+  const IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
+                                                      y_end, pb.grid, options.riccati_integration, nullptr, cancel);
+  LqOutcome out = outcomeOf(run, "regulator Riccati");
+  if (!out.ok) return out;
+  gain = FeedbackGain(pb.model->numInput(), n, system.gains_.build());
+  return out;
+}
+
+LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const SolverOptions& options,
+                       CvodesIntegrator& integrator, DenseTrajectory& costate, const std::atomic<bool>* cancel) {
+  const MorphProblem& pb = local.problem();
+  ProjectedCostate system(local, regulator);
+  local.at(pb.end_time);
+  const Vector q_end = local.cost().terminalGradient(local.x);
+  const IntegrationOutcome run =
+      integrator.integrate(system, pb.end_time, pb.start_time, q_end, pb.grid, options.riccati_integration, &costate, cancel);
+  return outcomeOf(run, "costate");
+}
+
+LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
+                       DescentDirection& direction, const std::atomic<bool>* cancel) {
+  const MorphProblem& pb = local.problem();
+  const int n = pb.model->numState();
+  local.at(pb.end_time);
+  const Vector r_end = local.cost().terminalGradient(local.x);
+  DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity");
+  // Backward: Riccati and affine term, stored densely (the terminal boundary layer is
+  // resolved by the integrator's steps).
+  DescentRiccati riccati(weights);
+  Vector y_end(riccati.dimension());
+  packSymmetric(weights.terminal(), y_end.head(packedSize(n)));
+  y_end.tail(n) = r_end;
+  IntegratorSettings settings = options.riccati_integration;
+  settings.blow_up_bound = options.riccati_bound;
+  DenseTrajectory riccati_solution;
+  IntegrationOutcome run =
+      integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings, &riccati_solution, cancel);
+  LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
+  if (!out.ok) return out;
+  // Forward: the direction and Dh . zeta.
+  DescentState state(weights, riccati_solution);
+  settings.blow_up_bound = options.state_integration.blow_up_bound;
+  run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
+  out = outcomeOf(run, "descent direction");
+  if (!out.ok) return out;
+  direction.v = std::move(state.v_out);
+  direction.descent = run.quadrature[0] + r_end.dot(run.final_state);
+  return out;
+}
+
+}  // namespace marionette_morph

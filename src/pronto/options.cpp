@@ -1,0 +1,87 @@
+#include "marionette_morph/pronto/options.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <functional>
+#include <map>
+
+namespace marionette_morph {
+
+namespace {
+void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::string& where);
+
+template <class T>
+std::function<void(const YAML::Node&, const std::string&)> setter(T& field) {
+  return [&field](const YAML::Node& n, const std::string& where) {
+    try {
+      field = n.as<T>();
+    } catch (const YAML::Exception&) {
+      throw MorphError(where + ": not a valid value");
+    }
+  };
+}
+
+void applyMap(const YAML::Node& node, const std::map<std::string, std::function<void(const YAML::Node&, const std::string&)>>& fields,
+              const std::string& where) {
+  if (!node.IsMap()) throw MorphError(where + ": expected a mapping");
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    const auto it = fields.find(key);
+    if (it == fields.end()) throw MorphError(where + ": unknown option '" + key + "'");
+    it->second(kv.second, where + "." + key);
+  }
+}
+
+void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::string& where) {
+  applyMap(node,
+           {{"relative_tolerance", setter(s.relative_tolerance)},
+            {"absolute_tolerance", setter(s.absolute_tolerance)},
+            {"max_step", setter(s.max_step)},
+            {"max_steps", setter(s.max_steps)},
+            {"blow_up_bound", setter(s.blow_up_bound)}},
+           where);
+}
+}  // namespace
+
+void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& where) {
+  applyMap(node,
+           {{"max_iterations", setter(o.max_iterations)},
+            {"tolerance", setter(o.tolerance)},
+            {"steepest_iterations", setter(o.steepest_iterations)},
+            {"steepest_metric", setter(o.steepest_metric)},
+            {"armijo_alpha", setter(o.armijo_alpha)},
+            {"armijo_beta", setter(o.armijo_beta)},
+            {"max_line_search_trials", setter(o.max_line_search_trials)},
+            {"regulator_state_scale", setter(o.regulator_state_scale)},
+            {"regulator_input_scale", setter(o.regulator_input_scale)},
+            {"regulator_lead_time", setter(o.regulator_lead_time)},
+            {"riccati_bound", setter(o.riccati_bound)},
+            {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
+            {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }}},
+           where);
+  if (o.steepest_metric != "cost" && o.steepest_metric != "identity")
+    throw MorphError(where + ".steepest_metric: must be 'cost' or 'identity'");
+  if (o.max_iterations < 0) throw MorphError(where + ".max_iterations: must be >= 0");
+  if (!(o.tolerance > 0)) throw MorphError(where + ".tolerance: must be > 0");
+  if (!(o.armijo_beta > 0 && o.armijo_beta < 1)) throw MorphError(where + ".armijo_beta: must be in (0, 1)");
+  if (!(o.armijo_alpha > 0 && o.armijo_alpha < 0.5)) throw MorphError(where + ".armijo_alpha: must be in (0, 0.5)");
+  if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
+    throw MorphError(where + ": regulator scales must be > 0");
+}
+
+SolverOptions loadSolverOptions(const std::string& path, SolverOptions options) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw MorphError(path + ": cannot read the options file");
+  } catch (const YAML::Exception& e) {
+    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (root.IsNull()) return options;
+  const YAML::Node node = root["optimizer"] ? root["optimizer"] : root;
+  applyOptions(node, options, path);
+  return options;
+}
+
+}  // namespace marionette_morph

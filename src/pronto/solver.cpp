@@ -1,0 +1,157 @@
+#include "marionette_morph/pronto/solver.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "marionette_morph/pronto/lq_solvers.hpp"
+#include "marionette_morph/pronto/projection.hpp"
+
+namespace marionette_morph {
+
+const char* toString(DescentMethod method) { return method == DescentMethod::kNewton ? "newton" : "steepest"; }
+
+const char* toString(SolverStatus status) {
+  switch (status) {
+    case SolverStatus::kConverged: return "converged";
+    case SolverStatus::kIterationLimit: return "iteration_limit";
+    case SolverStatus::kLineSearchFailed: return "line_search_failed";
+    case SolverStatus::kCancelled: return "cancelled";
+    case SolverStatus::kFailed: return "failed";
+  }
+  return "unknown";
+}
+
+ProntoSolver::ProntoSolver(const MorphProblem& problem, SolverOptions options)
+    : problem_(problem), options_(std::move(options)) {
+  problem_.validate();
+}
+
+SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationCallback& callback,
+                                 const std::atomic<bool>* cancel) {
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  CvodesIntegrator integrator;
+  SolverResult result;
+  auto finish = [&](SolverStatus status, const std::string& message) {
+    result.status = status;
+    result.message = message;
+    result.wall_time_s = elapsed();
+    return result;
+  };
+
+  const Curve initial_curve{&initial.x, &initial.u};
+  ProjectionOutcome current = project(problem_, initial_curve, nullptr, options_, integrator, cancel);
+  if (!current.ok) {
+    if (current.cancelled) return finish(SolverStatus::kCancelled, "cancelled before the first iterate");
+    return finish(SolverStatus::kFailed, "the initial trajectory cannot be simulated: " + current.message);
+  }
+  result.trajectory = current.trajectory;
+  result.cost = current.cost;
+
+  for (int iteration = 0;; ++iteration) {
+    IterationReport report;
+    report.iteration = iteration;
+    report.cost = result.cost;
+    auto emit = [&] {
+      report.elapsed_s = elapsed();
+      result.history.push_back(report);
+      if (callback) callback(report);
+    };
+    auto cancelled = [&] { return cancel && cancel->load(); };
+    if (cancelled()) return finish(SolverStatus::kCancelled, "cancelled");
+
+    // 1. Linearization and regulator about the current iterate.
+    LocalModel local(problem_, result.trajectory);
+    FeedbackGain regulator;
+    LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
+    if (!lq.ok) {
+      if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
+      return finish(SolverStatus::kFailed, lq.message);
+    }
+
+    // 2. Descent direction: Newton when allowed, with fall-back.
+    DescentDirection direction;
+    bool have_direction = false;
+    if (iteration >= options_.steepest_iterations) {
+      DenseTrajectory costate;
+      lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
+      if (lq.ok) {
+        local.tabulateNewtonTerms(costate);
+        lq = solveDescent(local, true, options_, integrator, direction, cancel);
+      }
+      if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
+      if (lq.ok && direction.descent < 0.0) {
+        have_direction = true;
+        report.method = DescentMethod::kNewton;
+      } else {
+        report.note = lq.ok ? "Newton direction was not a descent direction" : lq.message;
+      }
+    }
+    if (!have_direction) {
+      lq = solveDescent(local, false, options_, integrator, direction, cancel);
+      if (!lq.ok) {
+        if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
+        return finish(SolverStatus::kFailed, lq.message);
+      }
+      report.method = DescentMethod::kSteepest;
+    }
+    report.descent = direction.descent;
+
+    // 3. Stopping criteria.
+    if (std::abs(direction.descent) <= options_.tolerance * std::max(result.cost, 1e-300)) {
+      emit();
+      return finish(SolverStatus::kConverged, "converged: |Dh.zeta| = " + std::to_string(std::abs(direction.descent)) +
+                                                  " <= tolerance * cost");
+    }
+    if (direction.descent >= 0.0) {
+      emit();
+      return finish(SolverStatus::kFailed, "no descent direction (Dh.zeta = " + std::to_string(direction.descent) + ")");
+    }
+    if (iteration >= options_.max_iterations) {
+      emit();
+      return finish(SolverStatus::kIterationLimit, "stopped at the iteration limit (" +
+                                                       std::to_string(options_.max_iterations) + ")");
+    }
+
+    // 4. Armijo search along the projected curve.
+    bool accepted = false;
+    double gamma = 1.0;
+    std::string last_failure;
+    for (int trial = 0; trial < options_.max_line_search_trials; ++trial, gamma *= options_.armijo_beta) {
+      report.line_search_trials = trial + 1;
+      const Curve curve{&result.trajectory.x, &result.trajectory.u, &direction.z, &direction.v, gamma};
+      ProjectionOutcome candidate = project(problem_, curve, &regulator, options_, integrator, cancel);
+      if (candidate.cancelled) {
+        emit();
+        return finish(SolverStatus::kCancelled, "cancelled");
+      }
+      if (std::getenv("MORPH_DEBUG_LINE_SEARCH"))
+        std::fprintf(stderr, "  trial gamma %.4g: %s %.6g\n", gamma, candidate.ok ? "cost" : candidate.message.c_str(),
+                     candidate.cost);
+      if (!candidate.ok) {
+        last_failure = candidate.message;
+        continue;
+      }
+      if (candidate.cost <= result.cost + options_.armijo_alpha * gamma * direction.descent) {
+        current = std::move(candidate);
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) {
+      emit();
+      return finish(SolverStatus::kLineSearchFailed,
+                    "the Armijo search found no acceptable step" + (last_failure.empty() ? "" : " (" + last_failure + ")"));
+    }
+    report.step = gamma;
+    emit();
+    result.trajectory = std::move(current.trajectory);
+    result.cost = current.cost;
+    result.iterations = iteration + 1;
+  }
+}
+
+}  // namespace marionette_morph

@@ -1,0 +1,179 @@
+// The mechanical model: rest equilibrium, tensions, and every derivative against
+// central finite differences (the oracle) at random states.
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <random>
+
+#include "marionette_morph/core/model.hpp"
+#include "marionette_morph/core/paper_arm.hpp"
+#include "marionette_morph/mapping/source_map.hpp"
+
+namespace marionette_morph {
+namespace {
+
+Model arm() { return Model(paperArmDescription()); }
+
+/// A random state about the rest pose: random joints, strings near above their hooks
+/// (so the loops can close), random velocities; optionally moved onto the manifold.
+Vector randomState(const Model& model, std::mt19937& rng, bool on_manifold) {
+  std::uniform_real_distribution<double> d(-1.0, 1.0);
+  const int nq = model.numConfiguration();
+  Vector x = model.restState();
+  for (int i = 0; i < model.numDynamic(); ++i) x[i] += 0.4 * d(rng);
+  Vector q = x.head(nq);
+  placeStringsAboveHooks(model, q);
+  x.head(nq) = q;
+  // Shorter strings and shifted control points: loops that the joints can close.
+  for (int s = 0; s < model.numStrings(); ++s) {
+    x[model.stringLengthIndex(s)] -= 0.02 * std::abs(d(rng));
+    for (int a : model.stringAnchorIndex(s))
+      if (a >= 0) x[a] += 0.02 * d(rng);
+  }
+  for (int i = nq; i < x.size(); ++i) x[i] = d(rng);
+  if (on_manifold) {
+    EXPECT_TRUE(projectOntoConstraints(model, x));
+  }
+  return x;
+}
+
+Vector randomVector(int n, std::mt19937& rng, double scale) {
+  std::uniform_real_distribution<double> d(-scale, scale);
+  Vector v(n);
+  for (int i = 0; i < n; ++i) v[i] = d(rng);
+  return v;
+}
+
+TEST(PaperArm, NamesAndDimensionsFollowTheSpec) {
+  const Model m = arm();
+  EXPECT_EQ(m.numState(), 8);
+  EXPECT_EQ(m.numInput(), 2);
+  EXPECT_EQ(m.configurationNames(), (std::vector<std::string>{"shoulder", "elbow", "string_x", "string_length"}));
+  EXPECT_EQ(m.inputNames(), (std::vector<std::string>{"string_x_ddot", "string_length_ddot"}));
+  const Vector rest = m.restState();
+  EXPECT_NEAR(rest[2], 0.0719138, 1e-7);
+  EXPECT_NEAR(rest[3], 0.7316374, 1e-7);
+}
+
+TEST(PaperArm, RestPoseIsAnEquilibriumWithTheSpecTension) {
+  const Model m = arm();
+  ModelData data(m);
+  computeDynamics(m, data, m.restState(), Vector::Zero(2));
+  EXPECT_LT(data.xdot.lpNorm<Eigen::Infinity>(), 1e-12);
+  EXPECT_NEAR(data.tension[0], 0.04 * 9.81 / 2.0, 1e-12);  // m2 g / 2, pulling
+  EXPECT_LT(constraintResidual(m, m.restState().head(4)).norm(), 1e-15);
+}
+
+TEST(PaperArm, SwingingModeAboutRestIsStableNearOnePointTwoHertz) {
+  const Model m = arm();
+  ModelData data(m);
+  computeDynamicsDerivatives(m, data, m.restState(), Vector::Zero(2));
+  // With the string variables held (u = 0, their rows removed), the joints' motion.
+  const Eigen::VectorXcd eig = data.A.eigenvalues();
+  double best = 0.0;
+  for (int i = 0; i < eig.size(); ++i) {
+    EXPECT_LT(eig[i].real(), 1e-9);
+    best = std::max(best, std::abs(eig[i].imag()) / (2 * M_PI));
+  }
+  EXPECT_NEAR(best, 1.2, 0.15);
+}
+
+TEST(PaperArm, StraightArmUnderVerticalStringIsReportedSingular) {
+  const Model m = arm();
+  ModelData data(m);
+  Vector x = Vector::Zero(8);
+  x << 0.0, 0.0, 0.0, 0.75, 0, 0, 0, 0;
+  EXPECT_THROW(computeDynamics(m, data, x, Vector::Zero(2)), MorphError);
+}
+
+TEST(Derivatives, JacobiansMatchFiniteDifferences) {
+  const Model m = arm();
+  ModelData data(m);
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Vector x = randomState(m, rng, trial % 2 == 0);
+    const Vector u = randomVector(2, rng, 2.0);
+    computeDynamicsDerivatives(m, data, x, u);
+    Matrix a_fd, b_fd;
+    finiteDifferenceDerivatives(m, x, u, a_fd, b_fd);
+    const double scale = 1.0 + a_fd.cwiseAbs().maxCoeff();
+    EXPECT_LT((data.A - a_fd).cwiseAbs().maxCoeff(), 1e-6 * scale) << "trial " << trial;
+    EXPECT_LT((data.B - b_fd).cwiseAbs().maxCoeff(), 1e-6 * scale) << "trial " << trial;
+    // and f itself is unchanged by the derivative pass
+    const Vector f = data.xdot;
+    computeDynamics(m, data, x, u);
+    EXPECT_LT((f - data.xdot).norm(), 1e-12);
+  }
+}
+
+TEST(Derivatives, NewtonHessiansMatchSecondFiniteDifferences) {
+  const Model m = arm();
+  ModelData data(m), scratch(m);
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Vector x = randomState(m, rng, true);
+    const Vector u = randomVector(2, rng, 2.0);
+    const Vector p = randomVector(8, rng, 1.0);
+    computeDynamicsSecondDerivatives(m, data, x, u, p);
+    // Oracle: second central differences of the scalar p' f(x, u).
+    auto pf = [&](const Vector& xx, const Vector& uu) {
+      computeDynamics(m, scratch, xx, uu);
+      return p.dot(scratch.xdot);
+    };
+    const int nx = 8, nu = 2;
+    Matrix h(nx + nu, nx + nu);
+    const double e = 1e-4;
+    for (int i = 0; i < nx + nu; ++i)
+      for (int j = 0; j < nx + nu; ++j) {
+        auto shifted = [&](double si, double sj) {
+          Vector xx = x, uu = u;
+          (i < nx ? xx[i] : uu[i - nx]) += si;
+          (j < nx ? xx[j] : uu[j - nx]) += sj;
+          return pf(xx, uu);
+        };
+        h(i, j) = (shifted(e, e) - shifted(e, -e) - shifted(-e, e) + shifted(-e, -e)) / (4 * e * e);
+      }
+    const double scale = 1.0 + h.cwiseAbs().maxCoeff();
+    EXPECT_LT((data.hess_xx - h.topLeftCorner(nx, nx)).cwiseAbs().maxCoeff(), 1e-4 * scale) << "trial " << trial;
+    EXPECT_LT((data.hess_xu - h.topRightCorner(nx, nu)).cwiseAbs().maxCoeff(), 1e-4 * scale) << "trial " << trial;
+    EXPECT_LT(h.bottomRightCorner(nu, nu).cwiseAbs().maxCoeff(), 1e-4 * scale);
+  }
+}
+
+TEST(Constraints, JacobianMatchesFiniteDifferencesAndProjectionLandsOnTheManifold) {
+  const Model m = arm();
+  std::mt19937 rng(3);
+  for (int trial = 0; trial < 10; ++trial) {
+    Vector x = randomState(m, rng, false);
+    const Vector q = x.head(4);
+    const Matrix j = constraintJacobian(m, q);
+    for (int c = 0; c < 4; ++c) {
+      Vector qp = q, qm = q;
+      qp[c] += 1e-6;
+      qm[c] -= 1e-6;
+      EXPECT_NEAR(j(0, c), (constraintResidual(m, qp)[0] - constraintResidual(m, qm)[0]) / 2e-6, 1e-7);
+    }
+    const Vector kinematic_before = x.segment(2, 2);
+    ASSERT_TRUE(projectOntoConstraints(m, x));
+    EXPECT_LT(constraintResidual(m, x.head(4)).cwiseAbs().maxCoeff(), 1e-13);
+    EXPECT_LT(constraintVelocityResidual(m, x.head(4), x.tail(4)).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_EQ(x.segment(2, 2), kinematic_before);  // the string variables are driven, not corrected
+  }
+}
+
+TEST(ModelDescription, BadDescriptionsAreRejectedWithTheirName) {
+  ModelDescription d = paperArmDescription();
+  d.strings[0].body = "wrist";
+  try {
+    Model m(d);
+    FAIL();
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("wrist"), std::string::npos);
+  }
+  d = paperArmDescription();
+  d.kinematic_variables.push_back("elbow");
+  EXPECT_THROW(Model m(d), MorphError);
+}
+
+}  // namespace
+}  // namespace marionette_morph

@@ -1,0 +1,105 @@
+// scripts/morph: offline trajectory morphing, no ROS master needed.
+//
+//   morph --model paper_arm --source motion.csv --out result.csv --report report.json
+//         [--config FILE] [--options FILE] [--plot DIR] [--quiet]
+#include <sys/stat.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <string>
+
+#include "marionette_morph/io/csv.hpp"
+#include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/io/result_writer.hpp"
+
+using namespace marionette_morph;
+
+namespace {
+const char* kUsage =
+    "usage: morph --model NAME --source FILE.csv [--out result.csv] [--report report.json]\n"
+    "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n";
+
+struct Arguments {
+  std::map<std::string, std::string> values;
+  bool quiet = false;
+};
+
+Arguments parse(int argc, char** argv) {
+  Arguments a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--quiet") { a.quiet = true; continue; }
+    if (arg == "--help" || arg == "-h") { std::cout << kUsage; std::exit(0); }
+    static const char* known[] = {"--model", "--source", "--out", "--report", "--config", "--options", "--plot"};
+    bool ok = false;
+    for (const char* k : known) ok |= arg == k;
+    if (!ok) throw MorphError("unknown argument '" + arg + "'");
+    if (i + 1 >= argc) throw MorphError("argument " + arg + " needs a value");
+    a.values[arg.substr(2)] = argv[++i];
+  }
+  for (const char* required : {"model", "source"})
+    if (!a.values.count(required)) throw MorphError(std::string("missing --") + required);
+  return a;
+}
+
+std::string get(const Arguments& a, const std::string& key) {
+  const auto it = a.values.find(key);
+  return it == a.values.end() ? "" : it->second;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const Arguments args = parse(argc, argv);
+    MorphConfig config = loadMorphConfig(get(args, "model"), get(args, "config"));
+    if (!get(args, "options").empty()) config.options = loadSolverOptions(get(args, "options"), config.options);
+    const SourceMotion motion = readSourceCsv(get(args, "source"));
+    const std::string out = get(args, "out"), report = get(args, "report"), plot = get(args, "plot");
+    if (!out.empty()) checkWritable(out);
+    if (!report.empty()) checkWritable(report);
+    if (!plot.empty()) {
+      ::mkdir(plot.c_str(), 0777);
+      checkWritable(plot + "/result.csv");
+    }
+    const MorphProblem problem = buildMorphProblem(config, motion);
+    const Model& model = *problem.model;
+    ProntoSolver solver(problem, config.options);
+    const TrajectoryPair initial = constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
+                                                      Vector::Zero(model.numInput()));
+    IterationCallback progress;
+    if (!args.quiet)
+      progress = [](const IterationReport& r) {
+        std::fprintf(stderr, "iter %2d  cost %.6g  Dh.zeta %.3e  %-8s  step %.4g  (%.3f s)%s%s\n", r.iteration, r.cost,
+                     r.descent, toString(r.method), r.step, r.elapsed_s, r.note.empty() ? "" : "  note: ",
+                     r.note.c_str());
+      };
+    const SolverResult result = solver.solve(initial, progress);
+    if (result.status == SolverStatus::kFailed && result.history.empty())
+      throw MorphError("the morph failed: " + result.message);
+    const SampledResult samples = sampleResult(problem, result.trajectory);
+    if (!out.empty()) writeResultCsv(out, model, samples);
+    if (!report.empty()) writeReportJson(report, model, motion.origin, result, samples);
+    if (!plot.empty()) {
+      writeResultCsv(plot + "/result.csv", model, samples);
+      writeDesiredCsv(plot + "/desired.csv", model, samples);
+      writeDrawingCsv(plot + "/drawing.csv", model, samples);
+      writeReportJson(plot + "/report.json", model, motion.origin, result, samples);
+      const std::string command = std::string("/usr/bin/python3 '") + MARIONETTE_MORPH_SOURCE_DIR +
+                                  "/scripts/plot_morph.py' '" + plot + "'";
+      if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
+    }
+    if (!args.quiet)
+      std::fprintf(stderr, "%s after %d iterations: cost %.6g, %.3f s, max loop residual %.2e m\n",
+                   toString(result.status), result.iterations, result.cost, result.wall_time_s,
+                   samples.max_loop_residual);
+    return result.converged() ? 0 : 3;
+  } catch (const MorphError& e) {
+    std::fprintf(stderr, "morph: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "morph: internal error: %s\n", e.what());
+    return 1;
+  }
+}
