@@ -1,2 +1,128 @@
+// The CVODES integrator and the dense trajectories it records.
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+
+#include <cmath>
+
+#include "marionette_morph/core/cubic_spline.hpp"
+#include "marionette_morph/integration/ode.hpp"
+
+namespace marionette_morph {
+namespace {
+
+/// x'' = -w^2 x as a first-order system, with the quadrature of x^2.
+class Oscillator : public OdeSystem {
+ public:
+  explicit Oscillator(double w) : w_(w) {}
+  int dimension() const override { return 2; }
+  bool rhs(double, const Vector& y, Vector& ydot) override {
+    ydot.resize(2);
+    ydot << y[1], -w_ * w_ * y[0];
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double, const Vector&, Eigen::Ref<Matrix> j) override {
+    j << 0, 1, -w_ * w_, 0;
+    return true;
+  }
+  int quadratureDimension() const override { return 1; }
+  bool quadrature(double, const Vector& y, Vector& q) override {
+    q.resize(1);
+    q[0] = y[0] * y[0];
+    return true;
+  }
+  void onStep(double t, const Vector&, bool on_grid) override {
+    if (on_grid) grid_hits.push_back(t);
+  }
+  std::vector<double> grid_hits;
+
+ private:
+  double w_;
+};
+
+std::vector<double> grid(double t0, double t1, double dt) {
+  std::vector<double> g;
+  for (double t = t0; t <= t1 + 1e-12; t += dt) g.push_back(t);
+  return g;
+}
+
+TEST(Cvodes, ForwardSolutionQuadratureAndDenseOutputMatchTheExactSolution) {
+  const double w = 2.0 * M_PI;
+  Oscillator osc(w);
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  DenseTrajectory record;
+  const IntegrationOutcome out = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s, &record);
+  ASSERT_TRUE(out.ok()) << out.message;
+  EXPECT_NEAR(out.final_state[0], std::cos(w * 2.0), 1e-6);
+  EXPECT_NEAR(out.quadrature[0], 1.0 + std::sin(4 * w) / (4 * w), 1e-6);  // integral of cos^2 over [0, 2]
+  for (double t = 0.0; t <= 2.0; t += 0.0137) {
+    Vector y(2), yd(2);
+    record.evaluate(t, y, yd);
+    EXPECT_NEAR(y[0], std::cos(w * t), 1e-6) << t;
+    EXPECT_NEAR(yd[0], -w * std::sin(w * t), 1e-4) << t;
+  }
+  // Steps end on every grid time (the grid's knots are in the record).
+  EXPECT_EQ(osc.grid_hits.size(), 21u);
+  for (double g : grid(0, 2, 0.1))
+    EXPECT_TRUE(std::any_of(record.times().begin(), record.times().end(), [&](double t) { return std::abs(t - g) < 1e-12; }));
+}
+
+TEST(Cvodes, BackwardIntegrationRecordsInIncreasingTime) {
+  Oscillator osc(1.0);
+  CvodesIntegrator integrator;
+  DenseTrajectory record;
+  const IntegrationOutcome out =
+      integrator.integrate(osc, 3.0, 0.0, Eigen::Vector2d(std::cos(3.0), -std::sin(3.0)), {}, IntegratorSettings(), &record);
+  ASSERT_TRUE(out.ok());
+  EXPECT_NEAR(out.final_state[0], 1.0, 1e-6);
+  EXPECT_DOUBLE_EQ(record.startTime(), 0.0);
+  EXPECT_DOUBLE_EQ(record.endTime(), 3.0);
+  EXPECT_NEAR(record(1.5)[0], std::cos(1.5), 1e-6);
+}
+
+class Exploding : public OdeSystem {
+ public:
+  int dimension() const override { return 1; }
+  bool rhs(double, const Vector& y, Vector& ydot) override {
+    ydot = y.cwiseAbs2();  // blows up at t = 1 from y(0) = 1
+    return true;
+  }
+};
+
+TEST(Cvodes, BlowUpIsAFailureWithAReasonNotACrash) {
+  Exploding e;
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  s.blow_up_bound = 1e3;
+  const IntegrationOutcome out = integrator.integrate(e, 0.0, 2.0, Vector::Ones(1), {}, s);
+  EXPECT_EQ(out.status, IntegrationStatus::kFailed);
+  EXPECT_NE(out.message.find("blow-up"), std::string::npos) << out.message;
+  EXPECT_LT(out.time_reached, 1.0);
+}
+
+TEST(Cvodes, ASetCancelFlagStopsTheIntegration) {
+  Oscillator osc(1.0);
+  CvodesIntegrator integrator;
+  std::atomic<bool> cancel{true};
+  const IntegrationOutcome out = integrator.integrate(osc, 0.0, 100.0, Eigen::Vector2d(1, 0), {}, IntegratorSettings(), nullptr, &cancel);
+  EXPECT_EQ(out.status, IntegrationStatus::kCancelled);
+}
+
+TEST(CubicSplineTest, ReproducesCubicsWithTheirDerivatives) {
+  std::vector<double> t{0.0, 0.3, 0.5, 1.1, 1.6, 2.0};
+  auto f = [](double s) { return 1.0 - 2.0 * s + 0.5 * s * s + 0.25 * s * s * s; };
+  Matrix values(1, t.size());
+  for (size_t k = 0; k < t.size(); ++k) values(0, k) = f(t[k]);
+  const CubicSpline spline(t, values);
+  for (double s = 0.0; s <= 2.0; s += 0.07) {
+    Vector v, d1, d2;
+    spline.evaluate(s, &v, &d1, &d2);
+    EXPECT_NEAR(v[0], f(s), 1e-12);
+    EXPECT_NEAR(d1[0], -2.0 + s + 0.75 * s * s, 1e-11);
+    EXPECT_NEAR(d2[0], 1.0 + 1.5 * s, 1e-10);
+  }
+  EXPECT_THROW(CubicSpline({0.0, 0.0, 1.0}, Matrix::Zero(1, 3)), MorphError);
+}
+
+}  // namespace
+}  // namespace marionette_morph

@@ -1,4 +1,9 @@
+// The optimizer's claims, each with a test that could catch it lying: descent
+// derivatives, admissibility of every iterate, monotone cost under Armijo, the
+// regulator's stabilization, convergence of the waving morph and cancellation.
 #include <gtest/gtest.h>
+
+#include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
 #include "marionette_morph/pronto/projection.hpp"
@@ -10,9 +15,120 @@ namespace {
 
 using testing::WavingMorph;
 
+/// x' = f(x, u) with u linear between two samples: the re-integration oracle.
+class OpenLoop : public OdeSystem {
+ public:
+  OpenLoop(const Model& m, double t0, double t1, Vector u0, Vector u1)
+      : m_(m), data_(m), t0_(t0), t1_(t1), u0_(std::move(u0)), u1_(std::move(u1)) {}
+  int dimension() const override { return m_.numState(); }
+  bool rhs(double t, const Vector& x, Vector& xdot) override {
+    const double s = (t - t0_) / (t1_ - t0_);
+    computeDynamics(m_, data_, x, (1 - s) * u0_ + s * u1_);
+    xdot = data_.xdot;
+    return true;
+  }
+
+ private:
+  const Model& m_;
+  ModelData data_;
+  double t0_, t1_;
+  Vector u0_, u1_;
+};
+
+/// The waving morph, solved once for all tests that read its result.
+class WavingResult : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    waving_ = new WavingMorph;
+    ProntoSolver solver(waving_->problem, waving_->config.options);
+    reports_ = new std::vector<IterationReport>;
+    result_ = new SolverResult(solver.solve(waving_->initial, [](const IterationReport& r) { reports_->push_back(r); }));
+    samples_ = new SampledResult(sampleResult(waving_->problem, result_->trajectory));
+  }
+  static void TearDownTestSuite() {
+    delete samples_;
+    delete result_;
+    delete reports_;
+    delete waving_;
+  }
+  static WavingMorph* waving_;
+  static SolverResult* result_;
+  static SampledResult* samples_;
+  static std::vector<IterationReport>* reports_;
+};
+WavingMorph* WavingResult::waving_ = nullptr;
+SolverResult* WavingResult::result_ = nullptr;
+SampledResult* WavingResult::samples_ = nullptr;
+std::vector<IterationReport>* WavingResult::reports_ = nullptr;
+
+TEST_F(WavingResult, ConvergesWithinFifteenIterationsToTheReferenceCost) {
+  ASSERT_EQ(result_->status, SolverStatus::kConverged) << result_->message;
+  EXPECT_LE(result_->iterations, 15);
+  const IterationReport& last = result_->history.back();
+  EXPECT_LE(std::abs(last.descent), 1e-6 * last.cost);
+  EXPECT_LT(result_->cost, 39.7);  // Crocoddyl FDDP's cost on this problem: 39.7
+  std::printf("cost %.6f (continuous inputs %.6f)\n", result_->cost, result_->continuous_cost);
+  EXPECT_GT(result_->cost, 30.0);  // the string cannot track everything
+}
+
+TEST_F(WavingResult, CostFallsEveryIterationAndEachStepPassesArmijo) {
+  const auto& h = result_->history;
+  ASSERT_GE(h.size(), 2u);
+  for (size_t k = 0; k + 1 < h.size(); ++k) {
+    EXPECT_LT(h[k + 1].cost, h[k].cost) << "iteration " << k;
+    EXPECT_LE(h[k + 1].cost, h[k].cost + waving_->config.options.armijo_alpha * h[k].step * h[k].descent + 1e-12)
+        << "iteration " << k;
+    EXPECT_LT(h[k].descent, 0.0);
+  }
+  // The reported trajectory (inputs linear between samples) costs about the same.
+  EXPECT_NEAR(result_->cost, result_->continuous_cost, 1e-3 * result_->continuous_cost);
+  // The callback saw every iteration.
+  ASSERT_EQ(reports_->size(), h.size());
+  for (size_t k = 0; k < h.size(); ++k) EXPECT_EQ((*reports_)[k].cost, h[k].cost);
+}
+
+TEST_F(WavingResult, NewtonPhaseConvergesFast) {
+  const auto& h = result_->history;
+  std::vector<double> newton;
+  for (const IterationReport& r : h)
+    if (r.method == DescentMethod::kNewton) newton.push_back(std::abs(r.descent));
+  ASSERT_GE(newton.size(), 3u);
+  EXPECT_EQ(h.front().method, DescentMethod::kSteepest);
+  // Superlinear: each Newton decrement at most a tenth of the one before, at the end.
+  for (size_t k = newton.size() - 3; k + 1 < newton.size(); ++k) EXPECT_LT(newton[k + 1], 0.1 * newton[k]);
+}
+
+TEST_F(WavingResult, LoopClosureStaysAtRoundOff) { EXPECT_LT(samples_->max_loop_residual, 1e-9); }
+
+TEST_F(WavingResult, ReintegratingBetweenSamplesLandsOnTheNextSample) {
+  const Model& m = *waving_->problem.model;
+  CvodesIntegrator integrator;
+  IntegratorSettings tight{1e-11, 1e-13, 0.01, 100000, 1e6};
+  double worst = 0.0;
+  for (size_t k = 0; k + 1 < samples_->times.size(); ++k) {
+    OpenLoop sys(m, samples_->times[k], samples_->times[k + 1], samples_->inputs.row(k).transpose(),
+                 samples_->inputs.row(k + 1).transpose());
+    const IntegrationOutcome out = integrator.integrate(sys, samples_->times[k], samples_->times[k + 1],
+                                                        samples_->states.row(k).transpose(), {}, tight);
+    ASSERT_TRUE(out.ok()) << out.message;
+    const double e = (out.final_state - samples_->states.row(k + 1).transpose()).lpNorm<Eigen::Infinity>();
+    worst = std::max(worst, e);
+  }
+  EXPECT_LT(worst, 1e-5);
+  std::printf("worst re-integration error over one sample: %.3e\n", worst);
+}
+
+TEST_F(WavingResult, JointsTrackTheSourceWhereTheStringCanAct) {
+  // RMS errors of shoulder and elbow against the source (rad).
+  EXPECT_LT(samples_->rms_position_error[0], 0.2);
+  EXPECT_LT(samples_->rms_position_error[1], 0.2);
+  std::printf("RMS tracking error: shoulder %.4f rad, elbow %.4f rad\n", samples_->rms_position_error[0],
+              samples_->rms_position_error[1]);
+}
+
 TEST(Descent, DescentDerivativeMatchesFiniteDifferenceOfProjectedCost) {
   WavingMorph w;
-  SolverOptions options = w.config.options;
+  const SolverOptions& options = w.config.options;
   CvodesIntegrator integrator;
   const Curve initial{&w.initial.x, &w.initial.u};
   ProjectionOutcome base = project(w.problem, initial, nullptr, options, integrator, nullptr);
@@ -22,29 +138,113 @@ TEST(Descent, DescentDerivativeMatchesFiniteDifferenceOfProjectedCost) {
   ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
   DescentDirection direction;
   ASSERT_TRUE(solveDescent(local, false, options, integrator, direction, nullptr).ok);
-  for (double gamma : {1e-3, 1e-4, 1e-5}) {
-    const Curve curve{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, gamma};
-    ProjectionOutcome trial = project(w.problem, curve, &regulator, options, integrator, nullptr);
-    ASSERT_TRUE(trial.ok);
-    if (gamma == 1e-3) {
-      std::vector<int> hist(20, 0);
-      for (double t : trial.trajectory.x.times()) hist[std::min(19, int(t / 0.5))]++;
-      for (int h : hist) std::printf("%d ", h);
-      std::printf(" <- projection knots per 0.5 s\n");
-      std::vector<int> hz(20, 0);
-      for (double t : direction.z.times()) hz[std::min(19, int(t / 0.5))]++;
-      for (int h : hz) std::printf("%d ", h);
-      std::printf(" <- z knots per 0.5 s\n");
-      Curve full{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, 1.0};
-      ProjectionOutcome f = project(w.problem, full, &regulator, options, integrator, nullptr);
-      std::vector<int> hf(20, 0);
-      for (double t : f.trajectory.x.times()) hf[std::min(19, int(t / 0.5))]++;
-      for (int h : hf) std::printf("%d ", h);
-      std::printf(" <- full-step projection knots per 0.5 s, cost %g\n", f.cost);
-    }
-    std::printf("gamma %g: (h(g)-h(0))/g = %.6f, Dh.zeta = %.6f\n", gamma, (trial.cost - base.cost) / gamma,
-                direction.descent);
+  ASSERT_LT(direction.descent, 0.0);
+  const double gamma = 1e-4;
+  const Curve curve{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, gamma};
+  const ProjectionOutcome trial = project(w.problem, curve, &regulator, options, integrator, nullptr);
+  ASSERT_TRUE(trial.ok);
+  EXPECT_NEAR((trial.cost - base.cost) / gamma, direction.descent, 5e-3 * std::abs(direction.descent));
+}
+
+TEST(Projection, ProjectingAnAdmissibleTrajectoryReturnsIt) {
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.max_iterations = 1;  // one step away from rest: admissible and non-trivial
+  ProntoSolver solver(w.problem, options);
+  const SolverResult one = solver.solve(w.initial);
+  ASSERT_EQ(one.iterations, 1) << one.message;
+  CvodesIntegrator integrator;
+  LocalModel local(w.problem, one.trajectory);
+  FeedbackGain regulator;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+  const Curve curve{&one.trajectory.x, &one.trajectory.u};
+  const ProjectionOutcome again = project(w.problem, curve, &regulator, options, integrator, nullptr);
+  ASSERT_TRUE(again.ok) << again.message;
+  double dx = 0.0, du = 0.0;
+  for (double t : w.problem.grid) {
+    dx = std::max(dx, (again.trajectory.x(t) - one.trajectory.x(t)).lpNorm<Eigen::Infinity>());
+    du = std::max(du, (again.trajectory.u(t) - one.trajectory.u(t)).lpNorm<Eigen::Infinity>());
   }
+  EXPECT_LT(dx, 1e-5);
+  EXPECT_LT(du, 1e-3);
+  EXPECT_NEAR(again.cost, one.cost, 1e-6 * one.cost);
+}
+
+TEST(Regulator, FeedbackStabilizesAPerturbedArm) {
+  WavingMorph w;
+  CvodesIntegrator integrator;
+  const SolverOptions& options = w.config.options;
+  LocalModel local(w.problem, w.initial);  // about the arm hanging at rest
+  FeedbackGain regulator;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+  MorphProblem perturbed = w.problem;
+  perturbed.initial_state[4] += 1.0;  // shoulder velocity (rad/s): a push
+  ASSERT_TRUE(projectOntoConstraints(*perturbed.model, perturbed.initial_state));
+  const Curve rest{&w.initial.x, &w.initial.u};
+  const ProjectionOutcome closed = project(perturbed, rest, &regulator, options, integrator, nullptr);
+  const ProjectionOutcome open = project(perturbed, rest, nullptr, options, integrator, nullptr);
+  ASSERT_TRUE(closed.ok && open.ok);
+  const Vector x_rest = w.problem.initial_state;
+  auto deviation = [&](const ProjectionOutcome& p, double t) { return (p.trajectory.x(t) - x_rest).head(2).norm(); };
+  std::printf("joint deviation at 1 s: open loop %.3e, closed loop %.3e\n", deviation(open, 1.0), deviation(closed, 1.0));
+  EXPECT_GT(deviation(open, 1.0), 1e-3);                          // still swinging
+  EXPECT_LT(deviation(closed, 1.0), 0.05 * deviation(open, 1.0));  // the regulator brings it back
+  EXPECT_LT(deviation(closed, 5.0), 1e-6);
+}
+
+TEST(Projection, ADivergingTrialIsAFailedProjectionNotACrash) {
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  CvodesIntegrator integrator;
+  ProjectionOutcome base = project(w.problem, Curve{&w.initial.x, &w.initial.u}, nullptr, options, integrator, nullptr);
+  LocalModel local(w.problem, base.trajectory);
+  FeedbackGain regulator;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+  DescentDirection direction;
+  ASSERT_TRUE(solveDescent(local, false, options, integrator, direction, nullptr).ok);
+  const Curve wild{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, 50.0};
+  const ProjectionOutcome p = project(w.problem, wild, &regulator, options, integrator, nullptr);
+  EXPECT_FALSE(p.ok);
+  EXPECT_FALSE(p.message.empty());
+}
+
+TEST(Solver, IterationLimitReturnsTheBestAdmissibleIterate) {
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.max_iterations = 2;
+  ProntoSolver solver(w.problem, options);
+  const SolverResult r = solver.solve(w.initial);
+  EXPECT_EQ(r.status, SolverStatus::kIterationLimit);
+  EXPECT_EQ(r.iterations, 2);
+  ASSERT_EQ(r.history.size(), 3u);
+  EXPECT_DOUBLE_EQ(r.continuous_cost, r.history.back().cost);
+  EXPECT_NEAR(r.cost, r.continuous_cost, 1e-2 * r.continuous_cost);
+  EXPECT_LT(r.cost, r.history.front().cost);
+  EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
+}
+
+TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
+  WavingMorph w;
+  ProntoSolver solver(w.problem, w.config.options);
+  std::atomic<bool> cancel{false};
+  std::atomic<int> iterations_seen{0};
+  std::chrono::steady_clock::time_point cancelled_at;
+  SolverResult r;
+  std::thread worker([&] {
+    r = solver.solve(w.initial, [&](const IterationReport&) {
+      if (++iterations_seen == 2) {
+        cancelled_at = std::chrono::steady_clock::now();
+        cancel = true;
+      }
+    }, &cancel);
+  });
+  worker.join();
+  const double latency = std::chrono::duration<double>(std::chrono::steady_clock::now() - cancelled_at).count();
+  EXPECT_EQ(r.status, SolverStatus::kCancelled) << r.message;
+  EXPECT_EQ(r.iterations, 2);
+  EXPECT_LT(r.cost, r.history.front().cost);
+  EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
+  EXPECT_LT(latency, 5.0);  // functional check only; latency is measured by the benchmark
 }
 
 }  // namespace

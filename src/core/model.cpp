@@ -104,12 +104,13 @@ namespace detail {
 void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
   const int ny = nd + ns;
-  const Vector q = x.head(nq), qd = x.tail(nq);
-  Vector qdd(nq);
+  thread_local Vector q, qd, qdd, lambda, r0, r;
+  q = x.head(nq);
+  qd = x.tail(nq);
+  qdd.resize(nq);
   qdd.head(nd).setZero();
   qdd.tail(nq - nd) = u;
-  Vector lambda = Vector::Zero(ns);
-  Vector r0, r;
+  lambda.setZero(ns);
   inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0);
   for (int j = 0; j < ny; ++j) {
     if (j < nd) qdd[j] = 1.0; else lambda[j - nd] = 1.0;
@@ -140,7 +141,7 @@ void computeDynamics(const Model& model, ModelData& data, const Vector& x, const
 
 Vector constraintResidual(const Model& model, const Vector& q) {
   const Vector zero = Vector::Zero(q.size());
-  detail::BodyKinematics<double> k;
+  thread_local detail::BodyKinematics<double> k;
   detail::forwardKinematics<double>(model, q, zero, zero, k);
   Vector phi(model.numStrings());
   for (int s = 0; s < model.numStrings(); ++s) {
@@ -152,7 +153,7 @@ Vector constraintResidual(const Model& model, const Vector& q) {
 
 Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vector& qdot) {
   const Vector zero = Vector::Zero(q.size());
-  detail::BodyKinematics<double> k;
+  thread_local detail::BodyKinematics<double> k;
   detail::forwardKinematics<double>(model, q, qdot, zero, k);
   Vector phi_dot(model.numStrings());
   for (int s = 0; s < model.numStrings(); ++s) {

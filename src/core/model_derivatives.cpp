@@ -3,7 +3,6 @@
 // f's only nonlinear rows are the dynamic accelerations y = (q_dyn_ddot, lambda),
 // defined implicitly by r(y, z) = 0 with z = (q, qdot, u) and r linear in y:
 //   dy/dz = -K^-1 dr/dz,   K = dr/dy (the KKT matrix).
-// dr/dz comes from forward-mode dual numbers, a chunk of directions per pass.
 #include "marionette_morph/core/model.hpp"
 
 #include <unsupported/Eigen/AutoDiff>
@@ -16,7 +15,7 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
 }
 
 namespace {
-constexpr int kChunk = 16;
+constexpr int kChunk = 8;
 using Dual = Eigen::AutoDiffScalar<Eigen::Matrix<double, kChunk, 1>>;
 using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
 
@@ -27,26 +26,48 @@ DualVector constant(const Vector& v) {
 }
 }  // namespace
 
+// dr/dz column blocks:
+//  - q: forward-mode dual numbers, kChunk directions per pass (r is transcendental in q);
+//  - qdot: central differences with unit steps, exact because r is a quadratic
+//    polynomial in qdot (velocity-product and damping terms);
+//  - u: one-sided differences, exact because r is affine in u.
 void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
-  const int nx = model.numState(), nu = model.numInput(), nz = nx + nu;
+  const int nx = model.numState(), nu = model.numInput(), ny = nd + ns;
   computeDynamics(model, data, x, u);  // also factorizes K and solves y
-  DualVector q = constant(x.head(nq)), qd = constant(x.tail(nq)), qdd(nq), lambda = constant(data.multipliers);
-  for (int i = 0; i < nd; ++i) qdd[i] = Dual(data.acc_mult[i], Eigen::Matrix<double, kChunk, 1>::Zero());
-  for (int i = 0; i < nu; ++i) qdd[nd + i] = Dual(u[i], Eigen::Matrix<double, kChunk, 1>::Zero());
-  auto seedOf = [&](int j) -> Dual& {  // the dual variable of direction j in z
-    if (j < nq) return q[j];
-    if (j < nx) return qd[j - nq];
-    return qdd[nd + j - nx];
-  };
-  DualVector r;
-  for (int first = 0; first < nz; first += kChunk) {
-    const int count = std::min(kChunk, nz - first);
-    for (int c = 0; c < count; ++c) seedOf(first + c).derivatives()[c] = 1.0;
-    detail::inverseDynamicsResidual<Dual>(model, q, qd, qdd, lambda, r);
-    for (int row = 0; row < nd + ns; ++row)
-      data.residual_jacobian.block(row, first, 1, count) = r[row].derivatives().head(count).transpose();
-    for (int c = 0; c < count; ++c) seedOf(first + c).derivatives()[c] = 0.0;
+  const Vector q = x.head(nq), lambda = data.multipliers;
+  Vector qd = x.tail(nq), qdd(nq);
+  qdd << data.acc_mult.head(nd), u;
+  // q directions.
+  {
+    DualVector q_ad = constant(q);
+    const DualVector qd_ad = constant(qd), qdd_ad = constant(qdd), lambda_ad = constant(lambda);
+    DualVector r;
+    for (int first = 0; first < nq; first += kChunk) {
+      const int count = std::min(kChunk, nq - first);
+      for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 1.0;
+      detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r);
+      for (int row = 0; row < ny; ++row)
+        data.residual_jacobian.block(row, first, 1, count) = r[row].derivatives().head(count).transpose();
+      for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 0.0;
+    }
+  }
+  Vector r_plus, r_minus;
+  for (int j = 0; j < nq; ++j) {
+    const double saved = qd[j];
+    qd[j] = saved + 1.0;
+    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_plus);
+    qd[j] = saved - 1.0;
+    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_minus);
+    qd[j] = saved;
+    data.residual_jacobian.col(nq + j) = 0.5 * (r_plus - r_minus);
+  }
+  detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_minus);
+  for (int j = 0; j < nu; ++j) {
+    qdd[nd + j] += 1.0;
+    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_plus);
+    qdd[nd + j] -= 1.0;
+    data.residual_jacobian.col(nx + j) = r_plus - r_minus;
   }
   const Matrix dy_dz = -data.kkt_lu.solve(data.residual_jacobian);
   data.A.setZero();

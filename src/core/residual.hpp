@@ -151,10 +151,13 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
   using std::sqrt;
   const int nb = model.numBodies(), nd = model.numDynamic(), ns = model.numStrings();
   const double beta = model.description().baumgarte_rate;
-  BodyKinematics<S> k;
+  // Per-thread scratch: no allocation once warm (this runs in every integrator step).
+  thread_local BodyKinematics<S> k;
+  thread_local std::vector<Vec3<S>> force, moment;
   forwardKinematics(model, q, qd, qdd, k);
   r.resize(nd + ns);
-  std::vector<Vec3<S>> force(nb, Vec3<S>::Zero()), moment(nb, Vec3<S>::Zero());
+  force.assign(nb, Vec3<S>::Zero());
+  moment.assign(nb, Vec3<S>::Zero());
   // String forces on the hooks, and the constraint rows.
   for (int s = 0; s < ns; ++s) {
     const StringPoints<S> p = stringPoints(model, s, k, q, qd, qdd);

@@ -1,24 +1,53 @@
 #include "marionette_morph/pronto/lq_solvers.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
+#include <limits>
 
 namespace marionette_morph {
 
 // ---------------------------------------------------------------------------
-LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate)
+LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, double spacing)
     : problem_(problem), iterate_(iterate), cost_(problem), data_(*problem.model),
       cached_time_(std::numeric_limits<double>::quiet_NaN()) {
-  x.resize(problem.model->numState());
-  u.resize(problem.model->numInput());
+  const Model& model = *problem.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
+  x.resize(nx);
+  u.resize(nu);
+  // Knot times: the iterate's steps, thinned to `spacing`, plus the grid.
+  std::vector<double> times = problem.grid;
+  double last = -std::numeric_limits<double>::infinity();
+  for (double t : iterate.x.times())
+    if (t - last >= spacing) {
+      times.push_back(t);
+      last = t;
+    }
+  std::sort(times.begin(), times.end());
+  times.erase(std::unique(times.begin(), times.end(), [](double a, double b) { return b - a < 1e-9; }), times.end());
+  Matrix rows(nd * (nx + nu), times.size());
+  for (size_t k = 0; k < times.size(); ++k) {
+    iterate_.x.evaluate(times[k], x);
+    iterate_.u.evaluate(times[k], u);
+    computeDynamicsDerivatives(model, data_, x, u);
+    Eigen::Map<Matrix>(rows.col(k).data(), nd, nx) = data_.A.middleRows(nq, nd);
+    Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nd, nu) = data_.B.middleRows(nq, nd);
+  }
+  linearization_table_ = CubicSpline(std::move(times), std::move(rows));
+  // The structural part, fixed: q' = qdot, q_kin'' = u.
+  A = data_.A;
+  B = data_.B;
+  buffer_.resize(nd * (nx + nu));
 }
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
   iterate_.x.evaluate(t, x);
   iterate_.u.evaluate(t, u);
-  computeDynamicsDerivatives(*problem_.model, data_, x, u);
-  A = data_.A;
-  B = data_.B;
+  linearization_table_.evaluate(t, buffer_);
+  A.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data(), nd, nx);
+  B.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data() + nd * nx, nd, nu);
   cost_.runningGradient(t, x, u, a, b);
   cached_time_ = t;
 }
@@ -29,7 +58,8 @@ void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate) {
   ModelData second(*problem_.model);
   Vector packed(nx * nx + nx * nu), q(nx);
   for (double t : problem_.grid) {
-    at(t);
+    iterate_.x.evaluate(t, x);
+    iterate_.u.evaluate(t, u);
     costate.evaluate(t, q);
     computeDynamicsSecondDerivatives(*problem_.model, second, x, u, q);
     packed.head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);

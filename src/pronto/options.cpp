@@ -55,6 +55,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"regulator_state_scale", setter(o.regulator_state_scale)},
             {"regulator_input_scale", setter(o.regulator_input_scale)},
             {"regulator_lead_time", setter(o.regulator_lead_time)},
+            {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
+            {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
             {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }}},

@@ -1,5 +1,7 @@
 #include "marionette_morph/pronto/projection.hpp"
 
+#include <algorithm>
+
 namespace marionette_morph {
 
 namespace {
@@ -65,7 +67,86 @@ class ClosedLoop : public OdeSystem {
   Vector alpha_, mu_, u_, alpha_dot_, mu_dot_, u_dot_;
   Matrix k_, k_dot_;
 };
+/// x' = f(x, u) with u linear between grid samples chosen by sampled feedback.
+class SampledTracking : public OdeSystem {
+ public:
+  SampledTracking(const MorphProblem& problem, const TrajectoryPair& target, const FeedbackGain& gain)
+      : u_out(problem.model->numInput()), problem_(problem), model_(*problem.model), target_(target), gain_(gain),
+        cost_(problem), data_(model_) {}
+  int dimension() const override { return model_.numState(); }
+  double fraction(double t) const { return std::clamp((t - t_k_) / (t_next_ - t_k_), 0.0, 1.0); }
+  bool rhs(double t, const Vector& x, Vector& xdot) override {
+    const double s = fraction(t);
+    computeDynamics(model_, data_, x, (1.0 - s) * u_k_ + s * u_next_);
+    xdot = data_.xdot;
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector& x, Eigen::Ref<Matrix> jac) override {
+    const double s = fraction(t);
+    computeDynamicsDerivatives(model_, data_, x, (1.0 - s) * u_k_ + s * u_next_);
+    jac = data_.A;
+    return true;
+  }
+  int quadratureDimension() const override { return 1; }
+  bool quadrature(double t, const Vector& x, Vector& integrand) override {
+    const double s = fraction(t);
+    integrand.resize(1);
+    integrand[0] = cost_.running(t, x, (1.0 - s) * u_k_ + s * u_next_);
+    return true;
+  }
+  bool hasProjection() const override { return model_.numStrings() > 0; }
+  bool project(double, Vector& x) override { return projectOntoConstraints(model_, x); }
+  void onStep(double t, const Vector& x, bool on_grid) override {
+    if (on_grid) {
+      const std::vector<double>& grid = problem_.grid;
+      const size_t k = std::lower_bound(grid.begin(), grid.end(), t - 1e-12) - grid.begin();
+      if (k == 0) u_next_ = target_.u(t);
+      u_k_ = u_next_;
+      t_k_ = t;
+      if (k + 1 < grid.size()) {
+        t_next_ = grid[k + 1];
+        gain_.evaluate(t_next_, k_);
+        u_next_ = target_.u(t_next_) + k_ * (target_.x(t) - x);
+      } else {
+        t_next_ = t + 1.0;
+        u_next_ = u_k_;
+      }
+    }
+    u_out.append(t, (1.0 - fraction(t)) * u_k_ + fraction(t) * u_next_, (u_next_ - u_k_) / (t_next_ - t_k_));
+  }
+  const TrackingCost& cost() const { return cost_; }
+  DenseTrajectory u_out;
+
+ private:
+  const MorphProblem& problem_;
+  const Model& model_;
+  const TrajectoryPair& target_;
+  const FeedbackGain& gain_;
+  TrackingCost cost_;
+  ModelData data_;
+  Vector u_k_, u_next_;
+  double t_k_ = 0.0, t_next_ = 1.0;
+  Matrix k_;
+};
 }  // namespace
+
+ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const TrajectoryPair& target,
+                                           const FeedbackGain& gain, const SolverOptions& options,
+                                           CvodesIntegrator& integrator) {
+  ProjectionOutcome out;
+  SampledTracking system(problem, target, gain);
+  const IntegrationOutcome run = integrator.integrate(system, problem.start_time, problem.end_time, problem.initial_state,
+                                                      problem.grid, options.state_integration, &out.trajectory.x, nullptr);
+  out.ok = run.ok();
+  if (!out.ok) {
+    out.message = "sampled-input projection: " + run.message;
+    return out;
+  }
+  out.trajectory.u = std::move(system.u_out);
+  out.cost = run.quadrature[0] + system.cost().terminal(run.final_state);
+  return out;
+}
 
 ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const FeedbackGain* gain,
                           const SolverOptions& options, CvodesIntegrator& integrator, const std::atomic<bool>* cancel) {

@@ -38,6 +38,24 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
     result.message = message;
+    result.continuous_cost = result.cost;
+    if (!result.trajectory.x.empty()) {
+      // Report with inputs linear between the samples, as the results are read.
+      SolverOptions slow = options_;
+      slow.regulator_state_scale = options_.output_regulator_state_scale;
+      slow.regulator_input_scale = options_.output_regulator_input_scale;
+      LocalModel local(problem_, result.trajectory);
+      FeedbackGain gain;
+      const LqOutcome lq = solveRegulator(local, slow, integrator, gain, nullptr);
+      ProjectionOutcome sampled;
+      if (lq.ok) sampled = projectOntoSampledInputs(problem_, result.trajectory, gain, options_, integrator);
+      if (lq.ok && sampled.ok) {
+        result.trajectory = std::move(sampled.trajectory);
+        result.cost = sampled.cost;
+      } else {
+        result.message += " (inputs not resampled: " + (lq.ok ? sampled.message : lq.message) + ")";
+      }
+    }
     result.wall_time_s = elapsed();
     return result;
   };
@@ -64,6 +82,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (cancelled()) return finish(SolverStatus::kCancelled, "cancelled");
 
     // 1. Linearization and regulator about the current iterate.
+    auto phase_start = Clock::now();
+    auto lap = [&] {
+      const auto now = Clock::now();
+      const double s = std::chrono::duration<double>(now - phase_start).count();
+      phase_start = now;
+      return s;
+    };
     LocalModel local(problem_, result.trajectory);
     FeedbackGain regulator;
     LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
@@ -72,10 +97,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       return finish(SolverStatus::kFailed, lq.message);
     }
 
+    report.regulator_s = lap();
     // 2. Descent direction: Newton when allowed, with fall-back.
     DescentDirection direction;
     bool have_direction = false;
-    if (iteration >= options_.steepest_iterations) {
+    const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
+                                                          result.history.back().method == DescentMethod::kNewton);
+    if (iteration >= options_.steepest_iterations && newton_ready) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
       if (lq.ok) {
@@ -99,6 +127,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       report.method = DescentMethod::kSteepest;
     }
     report.descent = direction.descent;
+    report.direction_s = lap();
 
     // 3. Stopping criteria.
     if (std::abs(direction.descent) <= options_.tolerance * std::max(result.cost, 1e-300)) {
@@ -147,6 +176,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                     "the Armijo search found no acceptable step" + (last_failure.empty() ? "" : " (" + last_failure + ")"));
     }
     report.step = gamma;
+    report.line_search_s = lap();
     emit();
     result.trajectory = std::move(current.trajectory);
     result.cost = current.cost;

@@ -16,12 +16,14 @@
 
 namespace marionette_morph {
 
-/// Linearization of the dynamics and of the cost along an iterate, evaluated at any
-/// time (cached for the last time asked). Optional Newton terms: the Hessians of
-/// costate' f tabulated on the problem grid, linear in between.
+/// Linearization of the dynamics and of the cost along an iterate, at any time.
+/// A and B are computed exactly at the iterate's knots (at least `spacing` apart, and
+/// at every grid time) and interpolated by a cubic spline in between; only their
+/// acceleration rows vary, the rest is structural. The cost gradient a, b is exact.
+/// Optional Newton terms: the Hessians of costate' f, tabulated on the problem grid.
 class LocalModel {
  public:
-  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate);
+  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, double spacing = 5e-3);
 
   /// Sets x, u, A, B, a, b at time t.
   void at(double t);
@@ -43,7 +45,8 @@ class LocalModel {
   TrackingCost cost_;
   ModelData data_;
   double cached_time_;
-  CubicSpline newton_table_;
+  CubicSpline linearization_table_, newton_table_;
+  Vector buffer_;
   mutable Vector newton_buffer_;
 };
 

@@ -14,7 +14,8 @@ struct SolverOptions {
   int max_iterations = 50;
   /// Converged when |Dh . zeta| <= tolerance * h (relative to the cost).
   double tolerance = 1e-6;
-  /// Iterations (from 0) that use steepest descent before Newton is tried.
+  /// Iterations (from 0) that use steepest descent before Newton is tried. After
+  /// them Newton is tried once the previous iteration took a full step or was Newton.
   int steepest_iterations = 2;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
@@ -25,16 +26,20 @@ struct SolverOptions {
   int max_line_search_trials = 30;
   /// Regulator (projection operator) weights, as multiples of the cost weights.
   double regulator_state_scale = 1.0;
-  double regulator_input_scale = 1.0;
+  double regulator_input_scale = 1e-3;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
+  /// Regulator of the final sampled-input projection (results have inputs linear
+  /// between samples): slow against the output rate, so its one-sample delay is safe.
+  double output_regulator_state_scale = 1.0;
+  double output_regulator_input_scale = 1e4;
   /// A descent Riccati solution larger than this (max abs entry) is a conjugate-point
   /// escape: the Newton model is not positive definite, fall back.
   double riccati_bound = 1e9;
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
   IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 500000, 1e4};
-  IntegratorSettings riccati_integration{1e-7, 1e-9, 0.01, 500000, 1e12};
+  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 500000, 1e12};
 };
 
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an

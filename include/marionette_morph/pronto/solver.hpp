@@ -10,7 +10,8 @@
 //   4. Armijo: project x + gamma zeta for gamma = 1, beta, beta^2, ... until
 //      h(P(xi)) <= h + alpha gamma Dh . zeta; a failed projection counts as rejected.
 // Every iterate is admissible and has lower cost than the one before, so the current
-// iterate is always the best one found.
+// iterate is always the best one found. The result is that iterate re-projected onto
+// inputs linear between the grid samples (projectOntoSampledInputs).
 #pragma once
 
 #include <atomic>
@@ -38,6 +39,10 @@ struct IterationReport {
   int line_search_trials = 0;
   double elapsed_s = 0.0;  ///< since solve() started
   std::string note;        ///< why Newton fell back, if it did
+  // Wall time of this iteration's parts (s).
+  double regulator_s = 0.0;    ///< linearization + regulator Riccati
+  double direction_s = 0.0;    ///< costate, Newton terms, descent Riccati, direction
+  double line_search_s = 0.0;  ///< Armijo trials (projections)
 };
 
 enum class SolverStatus { kConverged, kIterationLimit, kLineSearchFailed, kCancelled, kFailed };
@@ -46,8 +51,11 @@ const char* toString(SolverStatus status);
 struct SolverResult {
   SolverStatus status = SolverStatus::kFailed;
   std::string message;
-  TrajectoryPair trajectory;   ///< the best admissible trajectory found
-  double cost = 0.0;
+  /// The best admissible trajectory found, re-projected so that its inputs are linear
+  /// between the grid samples (how results are reported and replayed).
+  TrajectoryPair trajectory;
+  double cost = 0.0;             ///< cost of `trajectory`
+  double continuous_cost = 0.0;  ///< cost of the optimizer's own (continuous-input) iterate
   int iterations = 0;          ///< accepted steps
   std::vector<IterationReport> history;
   double wall_time_s = 0.0;
