@@ -1,2 +1,160 @@
+// scripts/morph end to end: a good run's files, and every bad input's one-line error
+// naming the file, the line and the field, with a non-zero exit and no output left.
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "test_helpers.hpp"
+
+namespace marionette_morph {
+namespace {
+
+struct CliRun {
+  int exit_code;
+  std::string output;
+};
+
+CliRun morph(const std::string& args) {
+  const std::string command = std::string(MORPH_EXECUTABLE) + " " + args + " 2>&1";
+  CliRun run{-1, ""};
+  FILE* pipe = popen(command.c_str(), "r");
+  if (!pipe) return run;
+  std::array<char, 4096> buffer;
+  while (fgets(buffer.data(), buffer.size(), pipe)) run.output += buffer.data();
+  const int status = pclose(pipe);
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+bool exists(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    char name[] = "/tmp/morph_cli_XXXXXX";
+    path_ = mkdtemp(name);
+  }
+  ~TempDir() { std::system(("rm -rf '" + path_ + "'").c_str()); }
+  std::string file(const std::string& name, const std::string& text = "") const {
+    const std::string p = path_ + "/" + name;
+    if (!text.empty()) std::ofstream(p) << text;
+    return p;
+  }
+
+ private:
+  std::string path_;
+};
+
+TEST(Cli, WavingMorphWritesResultReportAndPlots) {
+  TempDir dir;
+  const std::string out = dir.file("result.csv"), report = dir.file("report.json"), plots = dir.file("plots");
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") + " --out " + out +
+                        " --report " + report + " --plot " + plots);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("iter  0"), std::string::npos);  // progress lines on stderr
+  std::ifstream csv(out);
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header,
+            "time,shoulder,elbow,string_x,string_length,shoulder_dot,elbow_dot,string_x_dot,string_length_dot,"
+            "string_x_ddot,string_length_ddot,string_tension");
+  int rows = 0;
+  for (std::string line; std::getline(csv, line);) ++rows;
+  EXPECT_EQ(rows, 1001);  // 100 Hz over 10 s
+  const std::string json = readFile(report);
+  for (const char* key : {"\"iterations\"", "\"converged\": true", "\"final_cost\"", "\"wall_time_s\"", "\"history\"",
+                          "\"method\": \"newton\"", "\"method\": \"steepest\"", "\"descent\"", "\"step\""})
+    EXPECT_NE(json.find(key), std::string::npos) << key;
+  for (const char* png : {"joints_inputs.png", "cost.png", "frames.png"}) {
+    struct stat st;
+    ASSERT_EQ(::stat((plots + "/" + png).c_str(), &st), 0) << png;
+    EXPECT_GT(st.st_size, 5000) << png;
+  }
+}
+
+TEST(Cli, QuietSilencesProgress) {
+  TempDir dir;
+  const std::string src = dir.file("short.csv", "time,shoulder,elbow\n0,0,0.5\n0.5,0.01,0.5\n1.0,0,0.5\n");
+  const CliRun run = morph("--model paper_arm --source " + src + " --quiet");
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(run.output, "");
+}
+
+struct BadInput {
+  std::string name, csv, expected;  // expected: substrings of the one-line error, '|' separated
+};
+
+class CliBadInput : public ::testing::TestWithParam<BadInput> {};
+
+TEST_P(CliBadInput, GivesOneLineErrorNonZeroExitAndNoOutputFile) {
+  const BadInput& bad = GetParam();
+  TempDir dir;
+  const std::string src = bad.csv == "<missing>" ? dir.file("absent.csv") : dir.file("source.csv", bad.csv);
+  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
+  const CliRun run = morph("--model paper_arm --source " + src + " --out " + out + " --report " + report + " --quiet");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_EQ(std::count(run.output.begin(), run.output.end(), '\n'), 1) << run.output;
+  std::stringstream expected(bad.expected);
+  for (std::string part; std::getline(expected, part, '|');)
+    EXPECT_NE(run.output.find(part), std::string::npos) << "missing '" << part << "' in: " << run.output;
+  EXPECT_FALSE(exists(out));
+  EXPECT_FALSE(exists(report));
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, CliBadInput,
+    ::testing::Values(
+        BadInput{"MissingFile", "<missing>", "absent.csv|cannot open"},
+        BadInput{"MissingColumn", "time,shoulder\n0,0\n1,0.1\n", "source.csv|missing joint 'elbow'"},
+        BadInput{"NonIncreasingTime", "time,shoulder,elbow\n0,0,0.5\n0.2,0,0.5\n0.1,0,0.5\n",
+                 "source.csv:4|field 'time'|strictly increase"},
+        BadInput{"RepeatedTime", "time,shoulder,elbow\n0,0,0.5\n0.1,0,0.5\n0.1,0,0.5\n",
+                 "source.csv:4|field 'time'"},
+        BadInput{"NaN", "time,shoulder,elbow\n0,0,0.5\n0.1,nan,0.5\n0.2,0,0.5\n",
+                 "source.csv:3|field 'shoulder'|not finite"},
+        BadInput{"NotANumber", "time,shoulder,elbow\n0,0,0.5\n0.1,abc,0.5\n", "source.csv:3|field 'shoulder'|not a number"},
+        BadInput{"OneSample", "time,shoulder,elbow\n0,0,0.5\n", "source.csv|at least two samples"},
+        BadInput{"MissingField", "time,shoulder,elbow\n0,0,0.5\n0.1,0\n", "source.csv:3|expected 3 fields"},
+        BadInput{"NoTimeColumn", "t,shoulder,elbow\n0,0,0.5\n0.1,0,0.5\n", "source.csv:1|'time'"}),
+    [](const ::testing::TestParamInfo<BadInput>& info) { return info.param.name; });
+
+TEST(Cli, UnknownModelIsNamed) {
+  const CliRun run = morph("--model paper_leg --source " + testing::packagePath("data/waving-arm.csv"));
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.output.find("unknown model 'paper_leg'"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("paper_arm"), std::string::npos) << run.output;
+}
+
+TEST(Cli, UnwritableOutputFailsBeforeWorking) {
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") +
+                        " --out /nonexistent/dir/result.csv");
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.output.find("/nonexistent/dir/result.csv"), std::string::npos) << run.output;
+  EXPECT_EQ(run.output.find("iter"), std::string::npos) << "it optimized before checking the output";
+}
+
+TEST(Cli, BadOptionsFileNamesTheKey) {
+  TempDir dir;
+  const std::string options = dir.file("options.yaml", "optimizer:\n  max_iteration: 3\n");
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") + " --options " + options);
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.output.find("max_iteration"), std::string::npos) << run.output;
+}
+
+}  // namespace
+}  // namespace marionette_morph

@@ -1,2 +1,124 @@
+// The source-to-marionette map and the desired trajectory it gives.
 #include <gtest/gtest.h>
-TEST(Placeholder, Builds) { SUCCEED(); }
+
+#include <cmath>
+#include <fstream>
+
+#include "test_helpers.hpp"
+
+namespace marionette_morph {
+namespace {
+
+/// The benchmark's waving formula, to regenerate the source at any rate.
+double ramp(double t, double a, double b) {
+  if (t <= a) return 0.0;
+  if (t >= b) return 1.0;
+  const double s = (t - a) / (b - a);
+  return s * s * s * (10 - 15 * s + 6 * s * s);
+}
+SourceMotion waving(double rate) {
+  SourceMotion m;
+  m.origin = "generated";
+  m.joints = {"shoulder", "elbow"};
+  const int n = static_cast<int>(std::round(10.0 * rate)) + 1;
+  m.positions.resize(n, 2);
+  for (int k = 0; k < n; ++k) {
+    const double t = k / rate, e = ramp(t, 0.5, 2.0) - ramp(t, 8.0, 9.5);
+    m.times.push_back(t);
+    m.positions(k, 0) = 1.1 * e;
+    m.positions(k, 1) = 0.5 + e * (0.2 + 0.45 * std::sin(M_PI * (t - 2)));
+  }
+  return m;
+}
+
+TEST(PaperArmMap, AnglesTakenOverStringAboveTheTipLengthClosesTheLoop) {
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const Model& model = *config.model;
+  const SourceMotion motion = readSourceCsv(testing::packagePath("data/waving-arm.csv"));
+  const Matrix q = mapConfigurations(model, config.map, motion);
+  ASSERT_EQ(q.rows(), 1001);
+  for (int k = 0; k < q.rows(); k += 37) {
+    const double s = motion.positions(k, 0), e = motion.positions(k, 1);
+    EXPECT_DOUBLE_EQ(q(k, 0), s);
+    EXPECT_DOUBLE_EQ(q(k, 1), e);
+    const double tip_x = 0.15 * std::sin(s) + 0.15 * std::sin(s + e);
+    const double tip_y = -0.15 * std::cos(s) - 0.15 * std::cos(s + e);
+    EXPECT_NEAR(q(k, 2), tip_x, 1e-15);
+    EXPECT_NEAR(q(k, 3), 0.45 - tip_y, 1e-15);
+    EXPECT_LT(std::abs(constraintResidual(model, q.row(k).transpose())[0]), 1e-15);
+  }
+  // The neutral pose maps onto the rest pose.
+  EXPECT_LT((q.row(0).transpose() - model.restState().head(4)).norm(), 1e-12);
+}
+
+TEST(DesiredTrajectory, VelocitiesAndInputsAreTheTimeDerivatives) {
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const SourceMotion motion = waving(100.0);
+  const MorphProblem p = buildMorphProblem(config, motion);
+  Vector xd(8), ud(2), xp(8), xm(8), up(2), um(2);
+  const double h = 1e-5;
+  for (double t = 0.3; t < 9.7; t += 0.731) {
+    p.desired->evaluate(t, xd, ud);
+    p.desired->evaluate(t + h, xp, up);
+    p.desired->evaluate(t - h, xm, um);
+    const Vector fd = (xp - xm) / (2 * h);
+    EXPECT_LT((fd.head(4) - xd.tail(4)).cwiseAbs().maxCoeff(), 1e-6) << t;
+    EXPECT_LT((fd.tail(2) - ud).cwiseAbs().maxCoeff(), 1e-4) << t;
+  }
+}
+
+TEST(DesiredTrajectory, AnySampleRateGivesTheSameMotion) {
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const MorphProblem fine = buildMorphProblem(config, waving(100.0));
+  const MorphProblem coarse = buildMorphProblem(config, waving(30.0));
+  Vector a(8), b(8), ua(2), ub(2);
+  double worst = 0.0;
+  for (double t = 0.0; t <= 10.0; t += 0.01) {
+    fine.desired->evaluate(t, a, ua);
+    coarse.desired->evaluate(t, b, ub);
+    worst = std::max(worst, (a.head(4) - b.head(4)).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 2e-3);
+  EXPECT_DOUBLE_EQ(coarse.end_time, 10.0);
+  EXPECT_EQ(coarse.grid.size(), 1001u);  // results at 100 Hz whatever the source rate
+}
+
+TEST(Map, UnknownTargetsAndSourcesAreNamed) {
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  SourceMotion motion = waving(10.0);
+  SourceMapDescription map = config.map;
+  map.joints[0].target = "wrist";
+  try {
+    mapConfigurations(*config.model, map, motion);
+    FAIL();
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("'wrist'"), std::string::npos) << e.what();
+  }
+  motion.joints[1] = "knee";
+  try {
+    mapConfigurations(*config.model, config.map, motion);
+    FAIL();
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("missing joint 'elbow'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Config, WeightsFollowTheSpecAndBadConfigsNameTheKey) {
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  Vector q(8);
+  q << 100, 100, 1, 1, 1, 1, 0.1, 0.1;
+  EXPECT_EQ(config.weights.state, q);
+  EXPECT_EQ(config.weights.terminal, q);
+  EXPECT_EQ(config.weights.input, Eigen::Vector2d(0.01, 0.01));
+  const std::string path = "/tmp/marionette_morph_bad_config.yaml";
+  std::ofstream(path) << "map: {joints: []}\nweights:\n  position: {shoulder: 1, elbow: 1, string_x: 1}\n";
+  try {
+    loadMorphConfig("paper_arm", path);
+    FAIL();
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("string_length"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace marionette_morph

@@ -136,18 +136,36 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
 }
 
 void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& s) {
-  const int nq = model.numConfiguration();
+  // Segments: each body from its parent's joint origin to its own, each hook from its
+  // body's origin, each string from hook to anchor.
+  const int nq = model.numConfiguration(), nb = model.numBodies();
+  std::vector<std::pair<int, int>> segments;  // point indices, -1 = world origin
+  std::vector<std::string> names;
+  for (int b = 0; b < nb; ++b) {
+    segments.emplace_back(model.description().bodies[b].parent, b);
+    names.push_back("link_" + model.description().bodies[b].name);
+  }
+  for (int st = 0; st < model.numStrings(); ++st) {
+    segments.emplace_back(model.stringBody(st), nb + 2 * st);
+    names.push_back("link_" + model.stringNames()[st] + "_hook");
+    segments.emplace_back(nb + 2 * st, nb + 2 * st + 1);
+    names.push_back("string_" + model.stringNames()[st]);
+  }
   std::ostringstream out;
-  const int np = static_cast<int>(drawingPoints(model, s.states.row(0).head(nq).transpose()).size());
   out << "time,which";
-  for (int p = 0; p < np; ++p) out << ",p" << p << "_x,p" << p << "_y,p" << p << "_z";
+  for (const std::string& n : names)
+    for (const char* c : {"x0", "y0", "z0", "x1", "y1", "z1"}) out << "," << n << "_" << c;
   out << "\n" << std::setprecision(9);
   for (size_t k = 0; k < s.times.size(); ++k) {
     for (int which = 0; which < 2; ++which) {
       const Matrix& m = which == 0 ? s.states : s.desired_states;
       const std::vector<Vector3> pts = drawingPoints(model, m.row(k).head(nq).transpose());
       out << s.times[k] << "," << (which == 0 ? "result" : "desired");
-      for (const Vector3& p : pts) out << "," << p.x() << "," << p.y() << "," << p.z();
+      for (const auto& [a, b] : segments) {
+        const Vector3 pa = a < 0 ? Vector3::Zero() : pts[a];
+        out << "," << pa.x() << "," << pa.y() << "," << pa.z() << "," << pts[b].x() << "," << pts[b].y() << ","
+            << pts[b].z();
+      }
       out << "\n";
     }
   }

@@ -24,8 +24,8 @@ void writeDesiredCsv(const std::string& path, const Model& model, const SampledR
 void writeReportJson(const std::string& path, const Model& model, const std::string& source,
                      const SolverResult& result, const SampledResult& samples);
 
-/// Drawing points (x, y, z per point: joint origins, hooks, anchors) of the result
-/// and of the desired configuration, at every sample: for the plots' frames.
+/// Line segments (links, hooks, strings; world x, y, z of both ends) of the result and
+/// of the desired configuration at every sample: for the plots' frames.
 void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& samples);
 
 /// Writes `text` atomically.
