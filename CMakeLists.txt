@@ -21,7 +21,7 @@ catkin_package(
 
 # ---------------------------------------------------------------------------
 # The ROS-free morphing core: model, integration, optimizer, maps, file I/O.
-add_library(marionette_morph_core
+add_library(marionette_morph_core STATIC
   src/core/model.cpp
   src/core/model_derivatives.cpp
   src/core/paper_arm.cpp

@@ -148,6 +148,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // 4. Armijo search along the projected curve.
     bool accepted = false;
     double gamma = 1.0;
+    if (report.method == DescentMethod::kSteepest && !result.history.empty() && result.history.back().step > 0.0)
+      gamma = std::min(1.0, result.history.back().step / options_.armijo_beta);
     std::string last_failure;
     for (int trial = 0; trial < options_.max_line_search_trials; ++trial, gamma *= options_.armijo_beta) {
       report.line_search_trials = trial + 1;

@@ -23,10 +23,12 @@ struct SolverOptions {
   /// Armijo: accept gamma when h(P(xi)) <= h + armijo_alpha gamma Dh . zeta.
   double armijo_alpha = 1e-4;
   double armijo_beta = 0.5;            ///< step shrink factor
+  /// Steepest-descent searches start one step above the last accepted step (Newton
+  /// searches always start at 1): fewer trial projections that blow up.
   int max_line_search_trials = 30;
   /// Regulator (projection operator) weights, as multiples of the cost weights.
   double regulator_state_scale = 1.0;
-  double regulator_input_scale = 1e-3;
+  double regulator_input_scale = 1e-2;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
@@ -38,8 +40,9 @@ struct SolverOptions {
   double riccati_bound = 1e9;
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
-  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 500000, 1e4};
-  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 500000, 1e12};
+  /// (A trial projection that needs more than max_steps steps counts as failed.)
+  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 100000, 1e4};
+  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 100000, 1e12};
 };
 
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an
