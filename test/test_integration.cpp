@@ -100,6 +100,16 @@ TEST(Cvodes, BlowUpIsAFailureWithAReasonNotACrash) {
   EXPECT_LT(out.time_reached, 1.0);
 }
 
+TEST(Cvodes, TooManyStepsIsAFailure) {
+  Oscillator osc(1.0);
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  s.max_steps = 50;
+  const IntegrationOutcome out = integrator.integrate(osc, 0.0, 100.0, Eigen::Vector2d(1, 0), {}, s);
+  EXPECT_EQ(out.status, IntegrationStatus::kFailed);
+  EXPECT_NE(out.message.find("steps"), std::string::npos) << out.message;
+}
+
 TEST(Cvodes, ASetCancelFlagStopsTheIntegration) {
   Oscillator osc(1.0);
   CvodesIntegrator integrator;

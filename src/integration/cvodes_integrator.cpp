@@ -2,6 +2,7 @@
 #include <cvodes/cvodes_proj.h>
 #include <nvector/nvector_serial.h>
 #include <sunlinsol/sunlinsol_dense.h>
+#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include <algorithm>
@@ -97,7 +98,9 @@ struct CvodesRun {
   N_Vector y = nullptr, q = nullptr, dky = nullptr;
   SUNMatrix matrix = nullptr;
   SUNLinearSolver solver = nullptr;
+  SUNNonlinearSolver fixed_point = nullptr;
   ~CvodesRun() {
+    if (fixed_point) SUNNonlinSolFree(fixed_point);
     if (solver) SUNLinSolFree(solver);
     if (matrix) SUNMatDestroy(matrix);
     if (y) N_VDestroy(y);
@@ -145,7 +148,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   run.y = N_VNew_Serial(n, impl.context);
   run.dky = N_VNew_Serial(n, impl.context);
   view(run.y) = y0;
-  run.mem = CVodeCreate(CV_BDF, impl.context);
+  run.mem = CVodeCreate(settings.stiff ? CV_BDF : CV_ADAMS, impl.context);
   if (!run.mem) return fail("CVodeCreate failed");
   CVodeSetErrHandlerFn(run.mem, errCallback, &impl);
   if (CVodeInit(run.mem, rhsCallback, t0, run.y) != CV_SUCCESS) return fail("CVodeInit failed");
@@ -153,11 +156,16 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
   CVodeSetMaxStep(run.mem, settings.max_step);
   CVodeSetMaxNumSteps(run.mem, settings.max_steps);
-  run.matrix = SUNDenseMatrix(n, n, impl.context);
-  run.solver = SUNLinSol_Dense(run.y, run.matrix, impl.context);
-  CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
-  if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
-  if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
+  if (settings.stiff) {
+    run.matrix = SUNDenseMatrix(n, n, impl.context);
+    run.solver = SUNLinSol_Dense(run.y, run.matrix, impl.context);
+    CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
+    if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
+    if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
+  } else {
+    run.fixed_point = SUNNonlinSol_FixedPoint(run.y, 0, impl.context);
+    CVodeSetNonlinearSolver(run.mem, run.fixed_point);
+  }
   if (nq > 0) {
     run.q = N_VNew_Serial(nq, impl.context);
     N_VConst(0.0, run.q);
@@ -196,7 +204,8 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     }
     const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
-    ++out.steps;
+    if (++out.steps > settings.max_steps)
+      return fail("more than " + std::to_string(settings.max_steps) + " steps by t = " + std::to_string(t));
     y_now = view(run.y);
     const bool on_grid = std::abs(t - stops[next]) <= 1e-12 * std::max(1.0, std::abs(t1));
     if (on_grid) t = stops[next];

@@ -38,7 +38,8 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"absolute_tolerance", setter(s.absolute_tolerance)},
             {"max_step", setter(s.max_step)},
             {"max_steps", setter(s.max_steps)},
-            {"blow_up_bound", setter(s.blow_up_bound)}},
+            {"blow_up_bound", setter(s.blow_up_bound)},
+            {"stiff", setter(s.stiff)}},
            where);
 }
 }  // namespace

@@ -35,8 +35,12 @@ struct IntegratorSettings {
   double relative_tolerance = 1e-8;
   double absolute_tolerance = 1e-10;
   double max_step = 0.01;        ///< s; steps also end at every grid time
-  long max_steps = 500000;
+  long max_steps = 500000;       ///< over the whole interval: more is a failed integration
   double blow_up_bound = 1e8;    ///< |y|_inf above this counts as a failed integration
+  /// true: BDF with a dense direct linear solver (and the system's Jacobian and
+  /// projection); false: Adams with fixed-point iteration (no linear algebra; for
+  /// mildly stiff systems whose dimension makes dense LU factorizations costly).
+  bool stiff = true;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };
