@@ -88,7 +88,7 @@ def plot_frames(out, drawing, count=6):
     all_a = [seg[ax0 + e] for segs in frames.values() for seg in segs for e in (0, 3)]
     all_b = [seg[ax1 + e] for segs in frames.values() for seg in segs for e in (0, 3)]
     unique_times = sorted(set(times))
-    picks = [unique_times[int(round(k * (len(unique_times) - 1) / (count - 1)))] for k in range(count)]
+    picks = [unique_times[int((k + 0.5) * (len(unique_times) - 1) / count)] for k in range(count)]
     fig, axes = plt.subplots(2, (count + 1) // 2, figsize=(12, 6))
     for ax, t in zip(axes.flat, picks):
         for which, style, color in (("desired", "--", "tab:gray"), ("result", "-", "tab:blue")):

@@ -245,6 +245,8 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   EXPECT_LT(r.cost, r.history.front().cost);
   EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
   EXPECT_LT(latency, 5.0);  // functional check only; latency is measured by the benchmark
+  EXPECT_DOUBLE_EQ(r.cost, r.continuous_cost);  // the iterate itself, not resampled
+  EXPECT_LT(r.cost, r.history.back().cost);     // the step accepted before the cancel is kept
 }
 
 }  // namespace

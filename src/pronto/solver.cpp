@@ -39,7 +39,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     result.status = status;
     result.message = message;
     result.continuous_cost = result.cost;
-    if (!result.trajectory.x.empty()) {
+    if (status == SolverStatus::kCancelled && !result.trajectory.x.empty()) {
+      result.message += " (prompt stop: the inputs are the optimizer's continuous ones, not resampled)";
+    } else if (!result.trajectory.x.empty()) {
       // Report with inputs linear between the samples, as the results are read.
       SolverOptions slow = options_;
       slow.regulator_state_scale = options_.output_regulator_state_scale;

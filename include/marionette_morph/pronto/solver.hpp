@@ -52,7 +52,8 @@ struct SolverResult {
   SolverStatus status = SolverStatus::kFailed;
   std::string message;
   /// The best admissible trajectory found, re-projected so that its inputs are linear
-  /// between the grid samples (how results are reported and replayed).
+  /// between the grid samples (how results are reported and replayed); after a cancel,
+  /// for promptness, the iterate itself (admissible with continuous inputs).
   TrajectoryPair trajectory;
   double cost = 0.0;             ///< cost of `trajectory`
   double continuous_cost = 0.0;  ///< cost of the optimizer's own (continuous-input) iterate
