@@ -104,7 +104,7 @@ TEST(Cvodes, TooManyStepsIsAFailure) {
   Oscillator osc(1.0);
   CvodesIntegrator integrator;
   IntegratorSettings s;
-  s.max_steps = 50;
+  s.max_steps_per_second = 0.5;  // 50 steps over 100 s
   const IntegrationOutcome out = integrator.integrate(osc, 0.0, 100.0, Eigen::Vector2d(1, 0), {}, s);
   EXPECT_EQ(out.status, IntegrationStatus::kFailed);
   EXPECT_NE(out.message.find("steps"), std::string::npos) << out.message;

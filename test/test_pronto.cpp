@@ -103,7 +103,7 @@ TEST_F(WavingResult, LoopClosureStaysAtRoundOff) { EXPECT_LT(samples_->max_loop_
 TEST_F(WavingResult, ReintegratingBetweenSamplesLandsOnTheNextSample) {
   const Model& m = *waving_->problem.model;
   CvodesIntegrator integrator;
-  IntegratorSettings tight{1e-11, 1e-13, 0.01, 100000, 1e6};
+  IntegratorSettings tight{1e-11, 1e-13, 0.01, 1e6, 1e6};
   double worst = 0.0;
   for (size_t k = 0; k + 1 < samples_->times.size(); ++k) {
     OpenLoop sys(m, samples_->times[k], samples_->times[k + 1], samples_->inputs.row(k).transpose(),

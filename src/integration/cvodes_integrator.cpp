@@ -155,7 +155,9 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetUserData(run.mem, &impl);
   CVodeSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
   CVodeSetMaxStep(run.mem, settings.max_step);
-  CVodeSetMaxNumSteps(run.mem, settings.max_steps);
+  const long max_steps = static_cast<long>(settings.max_steps_per_second * std::abs(t1 - t0)) +
+                         static_cast<long>(grid.size()) + 10;
+  CVodeSetMaxNumSteps(run.mem, max_steps);
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
     run.solver = SUNLinSol_Dense(run.y, run.matrix, impl.context);
@@ -204,8 +206,8 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     }
     const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
-    if (++out.steps > settings.max_steps)
-      return fail("more than " + std::to_string(settings.max_steps) + " steps by t = " + std::to_string(t));
+    if (++out.steps > max_steps)
+      return fail("more than " + std::to_string(max_steps) + " steps by t = " + std::to_string(t));
     y_now = view(run.y);
     const bool on_grid = std::abs(t - stops[next]) <= 1e-12 * std::max(1.0, std::abs(t1));
     if (on_grid) t = stops[next];

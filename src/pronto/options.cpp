@@ -37,7 +37,7 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
            {{"relative_tolerance", setter(s.relative_tolerance)},
             {"absolute_tolerance", setter(s.absolute_tolerance)},
             {"max_step", setter(s.max_step)},
-            {"max_steps", setter(s.max_steps)},
+            {"max_steps_per_second", setter(s.max_steps_per_second)},
             {"blow_up_bound", setter(s.blow_up_bound)},
             {"stiff", setter(s.stiff)}},
            where);

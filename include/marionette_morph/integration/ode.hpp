@@ -35,7 +35,9 @@ struct IntegratorSettings {
   double relative_tolerance = 1e-8;
   double absolute_tolerance = 1e-10;
   double max_step = 0.01;        ///< s; steps also end at every grid time
-  long max_steps = 500000;       ///< over the whole interval: more is a failed integration
+  /// Step budget per second of the interval (the grid's stops come on top): more
+  /// steps is a failed integration, so a runaway trial ends in bounded time.
+  double max_steps_per_second = 20000;
   double blow_up_bound = 1e8;    ///< |y|_inf above this counts as a failed integration
   /// true: BDF with a dense direct linear solver (and the system's Jacobian and
   /// projection); false: Adams with fixed-point iteration (no linear algebra; for

@@ -40,9 +40,9 @@ struct SolverOptions {
   double riccati_bound = 1e9;
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
-  /// (A trial projection that needs more than max_steps steps counts as failed.)
-  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 100000, 1e4};
-  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 100000, 1e12};
+  /// (A trial projection over its step budget counts as failed.)
+  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 20000, 1e4};
+  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 20000, 1e12};
 };
 
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an
