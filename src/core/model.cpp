@@ -139,28 +139,32 @@ void computeDynamics(const Model& model, ModelData& data, const Vector& x, const
   data.tension = -data.multipliers;
 }
 
-Vector constraintResidual(const Model& model, const Vector& q) {
+namespace {
+/// phi and phi_dot of every string at (q, qdot); either output may be null.
+void stringResiduals(const Model& model, const Vector& q, const Vector& qdot, Vector* phi, Vector* phi_dot) {
   const Vector zero = Vector::Zero(q.size());
-  thread_local detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
-  Vector phi(model.numStrings());
+  detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, qdot, zero, k);
+  if (phi) phi->resize(model.numStrings());
+  if (phi_dot) phi_dot->resize(model.numStrings());
   for (int s = 0; s < model.numStrings(); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
-    phi[s] = (p.hook - p.anchor).norm() - p.length;
+    const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
+    const Vector3 d = p.hook - p.anchor;
+    if (phi) (*phi)[s] = d.norm() - p.length;
+    if (phi_dot) (*phi_dot)[s] = d.normalized().dot(p.hook_vel - p.anchor_vel) - p.length_vel;
   }
+}
+}  // namespace
+
+Vector constraintResidual(const Model& model, const Vector& q) {
+  Vector phi;
+  stringResiduals(model, q, Vector::Zero(q.size()), &phi, nullptr);
   return phi;
 }
 
 Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vector& qdot) {
-  const Vector zero = Vector::Zero(q.size());
-  thread_local detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, qdot, zero, k);
-  Vector phi_dot(model.numStrings());
-  for (int s = 0; s < model.numStrings(); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
-    const Vector3 n = (p.hook - p.anchor).normalized();
-    phi_dot[s] = n.dot(p.hook_vel - p.anchor_vel) - p.length_vel;
-  }
+  Vector phi_dot;
+  stringResiduals(model, q, qdot, nullptr, &phi_dot);
   return phi_dot;
 }
 
