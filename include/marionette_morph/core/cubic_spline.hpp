@@ -23,7 +23,6 @@ class CubicSpline {
   const std::vector<double>& times() const { return times_; }
   double startTime() const { return times_.front(); }
   double endTime() const { return times_.back(); }
-  Eigen::Ref<const Vector> knotValue(int k) const { return values_.col(k); }
 
   /// Value at t (clamped to the sample span). Not for concurrent use of one object
   /// from several threads (it caches the last segment).

@@ -32,7 +32,6 @@ class LocalModel {
 
   /// Tabulates the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu on the grid.
   void tabulateNewtonTerms(const DenseTrajectory& costate);
-  bool hasNewtonTerms() const { return !newton_table_.empty(); }
   /// Newton terms at t (after tabulateNewtonTerms).
   void newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const;
 
@@ -57,9 +56,6 @@ class FeedbackGain {
   FeedbackGain(int rows, int cols, CubicSpline packed) : rows_(rows), cols_(cols), packed_(std::move(packed)) {}
   void evaluate(double t, Matrix& k) const;
   void evaluate(double t, Matrix& k, Matrix& k_dot) const;  ///< also dK/dt
-  bool empty() const { return packed_.empty(); }
-  int rows() const { return rows_; }
-  int cols() const { return cols_; }
 
  private:
   int rows_ = 0, cols_ = 0;
