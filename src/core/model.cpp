@@ -186,20 +186,34 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   if (model.numStrings() == 0) return true;
   auto q = x.head(nq);
   auto qd = x.tail(nq);
+  // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
+  // corrections inside an integration are tiny), refreshed when it does not.
+  Matrix jac = constraintJacobian(model, q);
+  Eigen::LDLT<Matrix> normal(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+  Vector phi = constraintResidual(model, q);
+  double moved = 0.0;
   bool converged = false;
   for (int it = 0; it < max_iterations; ++it) {
-    const Vector phi = constraintResidual(model, q);
-    if (phi.lpNorm<Eigen::Infinity>() <= tolerance) {
+    const double before = phi.lpNorm<Eigen::Infinity>();
+    if (before <= tolerance) {
       converged = true;
       break;
     }
-    const Matrix jd = constraintJacobian(model, q).leftCols(nd);
-    q.head(nd) -= jd.transpose() * (jd * jd.transpose()).ldlt().solve(phi);
+    const Vector step = jac.leftCols(nd).transpose() * normal.solve(phi);
+    q.head(nd) -= step;
+    moved += step.norm();
+    phi = constraintResidual(model, q);
+    if (phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
+      jac = constraintJacobian(model, q);
+      normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+    }
   }
-  if (!converged && constraintResidual(model, q).lpNorm<Eigen::Infinity>() > tolerance) return false;
-  const Matrix jac = constraintJacobian(model, q);
-  const Matrix jd = jac.leftCols(nd);
-  qd.head(nd) -= jd.transpose() * (jd * jd.transpose()).ldlt().solve(jac * qd);
+  if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
+  if (moved > 1e-9) {  // the configuration moved: the velocity constraint needs its Jacobian
+    jac = constraintJacobian(model, q);
+    normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+  }
+  qd.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(jac * qd);
   return true;
 }
 
