@@ -203,7 +203,8 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
     q.head(nd) -= step;
     moved += step.norm();
     phi = constraintResidual(model, q);
-    if (phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
+    // Full Gauss-Newton while far off (quadratic convergence), simplified near.
+    if (before > 1e-6 || phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
       jac = constraintJacobian(model, q);
       normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
     }
