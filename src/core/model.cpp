@@ -91,16 +91,13 @@ ModelData::ModelData(const Model& model) {
   hess_uu = Matrix::Zero(nu, nu);
   kkt = Matrix::Zero(ny, ny);
   kkt_lu = Eigen::PartialPivLU<Matrix>(ny);
-  rhs = Vector::Zero(ny);
   acc_mult = Vector::Zero(ny);
-  residual = Vector::Zero(ny);
   residual_jacobian = Matrix::Zero(ny, nx + nu);
 }
 
 namespace detail {
-/// Solves the KKT system for (q_dyn_ddot, lambda) at (x, u), leaving the factorized
-/// KKT matrix in data. The residual is linear in (q_dyn_ddot, lambda), so its columns
-/// are differences of residual evaluations.
+// The residual is linear in (q_dyn_ddot, lambda), so the KKT columns are differences
+// of residual evaluations.
 void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
   const int ny = nd + ns;

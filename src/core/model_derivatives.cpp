@@ -10,9 +10,6 @@
 #include "residual.hpp"
 
 namespace marionette_morph {
-namespace detail {
-void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u);
-}
 
 namespace {
 constexpr int kChunk = 8;

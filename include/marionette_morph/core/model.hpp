@@ -125,7 +125,7 @@ struct ModelData {
   // Workspace (not results).
   Matrix kkt;                         ///< [M, -J_dyn'; J_dyn, 0]
   Eigen::PartialPivLU<Matrix> kkt_lu;
-  Vector rhs, acc_mult, residual;     ///< kkt right-hand side, (q_dyn_ddot, lambda), r
+  Vector acc_mult;                    ///< (q_dyn_ddot, lambda)
   Matrix residual_jacobian;           ///< dr/d(q, qdot, u)
 };
 
