@@ -9,14 +9,23 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 add_compile_options(-Wall -Wextra)
 
-find_package(catkin REQUIRED)
+set(ROS_COMPONENTS roscpp actionlib actionlib_msgs std_msgs std_srvs geometry_msgs sensor_msgs
+  trajectory_msgs visualization_msgs tf2_ros rosbag)
+find_package(catkin REQUIRED COMPONENTS message_generation ${ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(SUNDIALS REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
 
+add_message_files(FILES
+  StringState.msg StringTrajectoryPoint.msg StringTrajectory.msg StringSetpoints.msg
+  SkeletonFrame.msg SkeletonTrajectory.msg PerformanceState.msg)
+add_action_files(FILES Morph.action)
+generate_messages(DEPENDENCIES std_msgs geometry_msgs trajectory_msgs actionlib_msgs)
+
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES marionette_morph_core
+  LIBRARIES marionette_morph_core marionette_morph_ros
+  CATKIN_DEPENDS message_runtime ${ROS_COMPONENTS}
 )
 
 # ---------------------------------------------------------------------------
@@ -35,6 +44,7 @@ add_library(marionette_morph_core STATIC
   src/core/cubic_spline.cpp
   src/mapping/desired_trajectory.cpp
   src/mapping/source_map.cpp
+  src/mapping/skeleton.cpp
   src/io/csv.cpp
   src/io/result_writer.cpp
   src/io/morph_job.cpp
@@ -45,6 +55,25 @@ target_link_libraries(marionette_morph_core PUBLIC Eigen3::Eigen yaml-cpp
 target_compile_definitions(marionette_morph_core PUBLIC
   MARIONETTE_MORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(marionette_morph_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ---------------------------------------------------------------------------
+# The ROS layer: message conversions, the action server, the controller (thin).
+add_library(marionette_morph_ros STATIC
+  src/ros/conversions.cpp
+  src/ros/performance.cpp
+  src/ros/morph_server.cpp
+  src/ros/marionette_controller.cpp
+)
+target_include_directories(marionette_morph_ros PUBLIC include ${catkin_INCLUDE_DIRS})
+target_link_libraries(marionette_morph_ros PUBLIC marionette_morph_core ${catkin_LIBRARIES})
+add_dependencies(marionette_morph_ros ${PROJECT_NAME}_generate_messages_cpp)
+
+add_executable(morph_server nodes/morph_server_node.cpp)
+target_link_libraries(morph_server marionette_morph_ros)
+add_executable(marionette_controller nodes/marionette_controller_node.cpp)
+target_link_libraries(marionette_controller marionette_morph_ros)
+add_executable(morph_client tools/morph_client.cpp)
+target_link_libraries(morph_client marionette_morph_ros)
 
 # Offline command-line tool (scripts/morph runs it).
 add_executable(morph tools/morph_cli.cpp)
@@ -57,12 +86,12 @@ if(benchmark_FOUND)
   target_link_libraries(bench_morph marionette_morph_core benchmark::benchmark)
 endif()
 
-install(TARGETS marionette_morph_core morph
+install(TARGETS marionette_morph_core marionette_morph_ros morph morph_server marionette_controller morph_client
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
-install(DIRECTORY config data DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY config data launch rviz urdf DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
 
 # ---------------------------------------------------------------------------
 if(CATKIN_ENABLE_TESTING)
@@ -79,4 +108,6 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_cli PRIVATE
     MORPH_EXECUTABLE="$<TARGET_FILE:morph>")
   add_dependencies(test_cli morph)
+  catkin_add_gtest(test_conversions test/test_conversions.cpp)
+  target_link_libraries(test_conversions marionette_morph_ros gtest_main)
 endif()

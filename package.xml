@@ -14,6 +14,21 @@
   <build_depend>eigen</build_depend>
   <build_depend>yaml-cpp</build_depend>
   <build_depend>sundials</build_depend>
+  <build_depend>message_generation</build_depend>
   <depend>roscpp</depend>
+  <depend>actionlib</depend>
+  <depend>actionlib_msgs</depend>
+  <depend>std_msgs</depend>
+  <depend>std_srvs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>trajectory_msgs</depend>
+  <depend>visualization_msgs</depend>
+  <depend>tf2_ros</depend>
+  <depend>rosbag</depend>
+  <exec_depend>message_runtime</exec_depend>
+  <exec_depend>robot_state_publisher</exec_depend>
+  <exec_depend>rviz</exec_depend>
+  <test_depend>rostest</test_depend>
   <test_depend>rosunit</test_depend>
 </package>

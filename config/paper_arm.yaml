@@ -24,3 +24,10 @@ optimizer:
   max_iterations: 50
   tolerance: 1.0e-6
   steepest_iterations: 2
+
+# Further maps a goal can choose by name (Morph goal field `map`).
+maps:
+  - name: paper_arm_gentle   # the shoulder at half amplitude
+    joints:
+      - {target: shoulder, source: shoulder, scale: 0.5}
+      - {target: elbow, source: elbow}

@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "marionette_morph/core/paper_arm.hpp"
@@ -44,33 +45,46 @@ Vector namedWeights(const YAML::Node& node, const std::vector<std::string>& name
 }
 }  // namespace
 
-MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path) {
+namespace {
+SourceMapDescription readMap(const YAML::Node& map, const std::string& default_name, const std::string& where) {
+  if (!map.IsMap()) throw MorphError(where + ": must be a mapping with 'name' and 'joints'");
+  SourceMapDescription description;
+  description.name = map["name"] ? map["name"].as<std::string>() : default_name;
+  if (!map["joints"] || !map["joints"].IsSequence()) throw MorphError(where + ".joints: missing (a list of {target, source})");
+  for (const auto& j : map["joints"]) {
+    JointMapEntry e;
+    if (!j["target"] || !j["source"]) throw MorphError(where + ".joints: each entry needs 'target' and 'source'");
+    e.target = j["target"].as<std::string>();
+    e.source = j["source"].as<std::string>();
+    if (j["scale"]) e.scale = j["scale"].as<double>();
+    if (j["offset"]) e.offset = j["offset"].as<double>();
+    description.joints.push_back(e);
+  }
+  return description;
+}
+
+MorphConfig configFromYaml(const std::string& model_name, const YAML::Node& root, const std::string& where) {
   MorphConfig config;
   config.model = makeModel(model_name);
   const Model& model = *config.model;
-  const std::string path = config_path.empty() ? defaultConfigPath(model_name) : config_path;
-  YAML::Node root;
+  const std::string& path = where;
   try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw MorphError(path + ": cannot read the configuration file");
-  } catch (const YAML::Exception& e) {
-    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
-  try {
+    if (!root.IsMap()) throw MorphError(path + ": the configuration must be a mapping");
     if (root["model"] && root["model"].as<std::string>() != model_name)
       throw MorphError(path + ": configuration is for model '" + root["model"].as<std::string>() + "', not '" + model_name + "'");
-    const YAML::Node map = root["map"];
-    if (!map) throw MorphError(path + ": missing 'map'");
-    config.map.name = map["name"] ? map["name"].as<std::string>() : model_name + "_map";
-    for (const auto& j : map["joints"]) {
-      JointMapEntry e;
-      if (!j["target"] || !j["source"]) throw MorphError(path + ": map.joints: each entry needs 'target' and 'source'");
-      e.target = j["target"].as<std::string>();
-      e.source = j["source"].as<std::string>();
-      if (j["scale"]) e.scale = j["scale"].as<double>();
-      if (j["offset"]) e.offset = j["offset"].as<double>();
-      config.map.joints.push_back(e);
+    if (!root["map"]) throw MorphError(path + ": missing 'map'");
+    config.map = readMap(root["map"], model_name + "_map", path + ": map");
+    if (root["maps"]) {
+      if (!root["maps"].IsSequence()) throw MorphError(path + ": maps: must be a list of maps");
+      for (size_t i = 0; i < root["maps"].size(); ++i)
+        config.alternative_maps.push_back(
+            readMap(root["maps"][i], model_name + "_map_" + std::to_string(i + 1), path + ": maps[" + std::to_string(i) + "]"));
+    }
+    for (size_t i = 0; i < config.alternative_maps.size(); ++i) {
+      const std::string& name = config.alternative_maps[i].name;
+      bool repeated = name == config.map.name;
+      for (size_t j = 0; j < i; ++j) repeated |= config.alternative_maps[j].name == name;
+      if (repeated) throw MorphError(path + ": maps: the map name '" + name + "' is used twice");
     }
     const YAML::Node w = root["weights"];
     if (!w) throw MorphError(path + ": missing 'weights'");
@@ -91,6 +105,42 @@ MorphConfig loadMorphConfig(const std::string& model_name, const std::string& co
     throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
   }
   return config;
+}
+}  // namespace
+
+MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path) {
+  const std::string path = config_path.empty() ? defaultConfigPath(model_name) : config_path;
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw MorphError(path + ": cannot read the configuration file");
+  } catch (const YAML::Exception& e) {
+    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  return configFromYaml(model_name, root, path);
+}
+
+MorphConfig parseMorphConfig(const std::string& model_name, const std::string& yaml_text, const std::string& where) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw MorphError(where + ": " + e.msg);
+  }
+  return configFromYaml(model_name, root, where);
+}
+
+void MorphConfig::selectMap(const std::string& name) {
+  if (name.empty() || name == map.name) return;
+  for (SourceMapDescription& m : alternative_maps)
+    if (m.name == name) {
+      std::swap(map, m);
+      return;
+    }
+  std::string known = map.name;
+  for (const SourceMapDescription& m : alternative_maps) known += ", " + m.name;
+  throw MorphError("unknown map '" + name + "' for model '" + model->name() + "' (known maps: " + known + ")");
 }
 
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
@@ -117,21 +167,26 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
   s.states.resize(n, nx);
   s.inputs.resize(n, nu);
   s.tensions.resize(n, ns);
+  s.accelerations.resize(n, nq);
+  s.desired_accelerations.resize(n, nq);
   s.desired_states.resize(n, nx);
   s.desired_inputs.resize(n, nu);
   s.pushing_intervals.resize(ns);
   ModelData data(model);
-  Vector x(nx), u(nu), xd(nx), ud(nu);
+  Vector x(nx), u(nu), xd(nx), ud(nu), qdd(nq);
   Vector squared = Vector::Zero(nq);
   for (int k = 0; k < n; ++k) {
     const double t = problem.grid[k];
     trajectory.x.evaluate(t, x);
     trajectory.u.evaluate(t, u);
     problem.desired->evaluate(t, xd, ud);
+    problem.desired->evaluateAcceleration(t, qdd);
+    s.desired_accelerations.row(k) = qdd.transpose();
     computeDynamics(model, data, x, u);
     s.states.row(k) = x.transpose();
     s.inputs.row(k) = u.transpose();
     s.tensions.row(k) = data.tension.transpose();
+    s.accelerations.row(k) = data.xdot.tail(nq).transpose();
     s.desired_states.row(k) = xd.transpose();
     s.desired_inputs.row(k) = ud.transpose();
     squared += (x.head(nq) - xd.head(nq)).cwiseAbs2();

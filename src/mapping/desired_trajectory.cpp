@@ -17,4 +17,9 @@ void DesiredTrajectory::evaluate(double t, Eigen::Ref<Vector> xd, Eigen::Ref<Vec
   ud = qdd_.tail(num_configuration_ - num_dynamic_);
 }
 
+void DesiredTrajectory::evaluateAcceleration(double t, Eigen::Ref<Vector> qdd) const {
+  spline_.evaluate(t, &q_, &qd_, &qdd_);
+  qdd = qdd_;
+}
+
 }  // namespace marionette_morph

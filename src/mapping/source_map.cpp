@@ -48,6 +48,18 @@ void validateMap(const Model& model, const SourceMapDescription& map, const Sour
   }
 }
 
+void checkAllSourceJointsUsed(const SourceMapDescription& map, const SourceMotion& motion) {
+  std::string used;
+  for (const JointMapEntry& e : map.joints) used += (used.empty() ? "" : ", ") + e.source;
+  for (const std::string& joint : motion.joints) {
+    bool found = false;
+    for (const JointMapEntry& e : map.joints) found |= e.source == joint;
+    if (!found)
+      throw MorphError((motion.origin.empty() ? "source motion" : motion.origin) + ": unknown joint '" + joint +
+                       "' (map '" + map.name + "' reads: " + used + ")");
+  }
+}
+
 void placeStringsAboveHooks(const Model& model, Vector& q) {
   const int nb = model.numBodies();
   const std::vector<Vector3> points = drawingPoints(model, q);

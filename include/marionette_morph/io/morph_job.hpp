@@ -18,10 +18,15 @@ std::shared_ptr<const Model> makeModel(const std::string& name);
 
 struct MorphConfig {
   std::shared_ptr<const Model> model;
-  SourceMapDescription map;
+  SourceMapDescription map;                        ///< the map in use (the default: `map:`)
+  std::vector<SourceMapDescription> alternative_maps;  ///< the others (`maps:`), by name
   CostWeights weights;
   SolverOptions options;
   double output_rate = 100.0;  ///< Hz: the knot grid and the result samples
+
+  /// Makes the map called `name` the one in use ("" keeps the default); throws
+  /// MorphError naming the known maps.
+  void selectMap(const std::string& name);
 };
 
 /// The package's default configuration file of a model: config/<model>.yaml.
@@ -29,6 +34,9 @@ std::string defaultConfigPath(const std::string& model_name);
 /// Loads model, map, weights (by variable name) and optimizer options from YAML.
 /// Layout: see config/paper_arm.yaml. Errors name the file and the key.
 MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path = "");
+/// The same from YAML text (e.g. the ROS parameters of a model); `where` names the
+/// source in error messages.
+MorphConfig parseMorphConfig(const std::string& model_name, const std::string& yaml_text, const std::string& where);
 
 /// The problem of morphing `motion` (its whole time span) with `config`: desired
 /// trajectory from the map, weights, the rest state as initial state.
@@ -38,7 +46,9 @@ MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& mo
 struct SampledResult {
   std::vector<double> times;
   Matrix states, inputs, tensions;           ///< samples x (nx | nu | nstrings)
+  Matrix accelerations;                      ///< samples x nq: q_ddot (kinematic part = inputs)
   Matrix desired_states, desired_inputs;     ///< samples x (nx | nu)
+  Matrix desired_accelerations;              ///< samples x nq: q_d''
   Vector rms_position_error;                 ///< per configuration variable, over the samples
   double max_loop_residual = 0.0;            ///< max |phi| over samples (m)
   /// Sample intervals [first, last] (seconds) where a string would have to push.

@@ -20,6 +20,8 @@ class DesiredTrajectory {
 
   /// x_d(t) = (q_d, q_d') and u_d(t) = q_d,kin''; t is clamped to the span.
   void evaluate(double t, Eigen::Ref<Vector> xd, Eigen::Ref<Vector> ud) const;
+  /// q_d''(t) of every configuration variable (the kinematic part is u_d).
+  void evaluateAcceleration(double t, Eigen::Ref<Vector> qdd) const;
 
  private:
   CubicSpline spline_;

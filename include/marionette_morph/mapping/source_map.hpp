@@ -43,6 +43,10 @@ struct SourceMapDescription {
 /// Checks the map against a model and a motion (unknown or repeated names).
 void validateMap(const Model& model, const SourceMapDescription& map, const SourceMotion& motion);
 
+/// Throws MorphError if the motion has a joint that the map does not use (naming it
+/// and the joints the map reads): for callers that want every source joint accounted for.
+void checkAllSourceJointsUsed(const SourceMapDescription& map, const SourceMotion& motion);
+
 /// The mapped marionette configuration at each source sample (samples x nq).
 Matrix mapConfigurations(const Model& model, const SourceMapDescription& map, const SourceMotion& motion);
 

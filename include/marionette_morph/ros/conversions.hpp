@@ -1,0 +1,70 @@
+// The one place where the morphing core meets ROS messages: read*Msg (message ->
+// core, validating and naming the field at fault) and create*Msg (core -> message).
+// Positions are in the model's world frame (header.frame_id), SI units throughout.
+#pragma once
+
+#include <XmlRpcValue.h>
+#include <ros/time.h>
+#include <sensor_msgs/JointState.h>
+#include <trajectory_msgs/JointTrajectory.h>
+
+#include <string>
+#include <vector>
+
+#include "marionette_morph/MorphAction.h"
+#include "marionette_morph/SkeletonTrajectory.h"
+#include "marionette_morph/StringTrajectory.h"
+#include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/mapping/skeleton.hpp"
+
+namespace marionette_morph {
+
+/// A source motion from a goal's JointTrajectory. Throws MorphError naming the fault
+/// and where (`where` prefixes every message, e.g. "goal.source"): no points, no or
+/// empty or repeated joint names, a point whose positions (or, if given, velocities)
+/// do not match the names, time_from_start not strictly increasing, NaN or Inf.
+SourceMotion readSourceMotionMsg(const trajectory_msgs::JointTrajectory& msg, const std::string& where);
+
+/// A source motion from a sequence of JointState messages (e.g. a rosbag), at the
+/// given times (s; e.g. header stamps, or receive times where stamps are zero).
+/// Every message must carry the joints of the first (in any order).
+SourceMotion readJointStateMsgs(const std::vector<sensor_msgs::JointState>& msgs, const std::vector<double>& times,
+                                const std::string& where);
+
+/// The source motion as a goal trajectory (positions only, time_from_start from 0).
+trajectory_msgs::JointTrajectory createSourceTrajectoryMsg(const SourceMotion& motion);
+
+/// The admissible trajectory over every configuration variable of the model:
+/// positions, velocities, accelerations at the result's samples.
+trajectory_msgs::JointTrajectory createAdmissibleTrajectoryMsg(const Model& model, const SampledResult& result,
+                                                               const ros::Time& stamp, const std::string& frame_id);
+
+/// What the map asked for, in the same layout (desired positions, velocities, and
+/// accelerations of every configuration variable).
+trajectory_msgs::JointTrajectory createDesiredTrajectoryMsg(const Model& model, const SampledResult& result,
+                                                            const ros::Time& stamp, const std::string& frame_id);
+
+/// The string side: per sample and string its control point (world frame), length,
+/// their rates, the inputs, the tension and the hook.
+StringTrajectory createStringTrajectoryMsg(const Model& model, const SampledResult& result, const ros::Time& stamp,
+                                           const std::string& frame_id);
+
+SkeletonTrajectory createSkeletonTrajectoryMsg(const Skeleton& skeleton, const ros::Time& stamp,
+                                               const std::string& frame_id);
+
+MorphFeedback createFeedbackMsg(const IterationReport& report);
+
+/// The optimizer's outcome as an action result (error_code from the status; the
+/// trajectory messages are filled by the caller).
+MorphResult createResultMsg(const SolverResult& result, const SampledResult& samples);
+
+/// Back from a result to samples over the model (states, accelerations, inputs,
+/// tensions; and the desired ones if the result carries them), e.g. to write the
+/// CLI's files from an action result. Throws MorphError if it does not match the model.
+SampledResult readResultMsg(const Model& model, const MorphResult& result);
+
+/// A ROS parameter tree as YAML text (flow style), so configuration loaded with
+/// rosparam goes through the same parser (and errors) as a YAML file.
+std::string xmlRpcToYaml(XmlRpc::XmlRpcValue& value);
+
+}  // namespace marionette_morph

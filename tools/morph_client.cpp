@@ -1,0 +1,303 @@
+// morph_client: sends a source motion (CSV, or a rosbag of JointState or
+// JointTrajectory messages) to the morph action server, prints the feedback, and
+// writes the result (CSV like scripts/morph, a JSON summary, and a bag of the
+// server's output topics that drives marionette_controller when played back).
+//
+//   morph_client --source FILE.csv|FILE.bag [--topic T] [--model paper_arm] [--map NAME]
+//                [--max-iterations N] [--tolerance X] [--action /morph_server/morph]
+//                [--out result.csv] [--report report.json] [--bag result.bag]
+//                [--plot DIR] [--wait-performance] [--timeout S] [--quiet]
+//
+// Exit status: 0 converged, 3 not converged (result written), 4 preempted, 2 bad
+// input or rejected goal, 1 other failures (no server, timeout).
+#include <actionlib/client/simple_action_client.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <ros/ros.h>
+
+#include <sys/stat.h>
+
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "marionette_morph/MorphAction.h"
+#include "marionette_morph/PerformanceState.h"
+#include "marionette_morph/io/csv.hpp"
+#include "marionette_morph/io/result_writer.hpp"
+#include "marionette_morph/ros/conversions.hpp"
+
+using namespace marionette_morph;
+
+namespace {
+const char* kUsage =
+    "usage: morph_client --source FILE.csv|FILE.bag [--topic T] [--model NAME] [--map NAME]\n"
+    "                    [--max-iterations N] [--tolerance X] [--action NAME] [--out result.csv]\n"
+    "                    [--report report.json] [--bag result.bag] [--plot DIR] [--wait-performance]\n"
+    "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n";
+
+volatile std::sig_atomic_t interrupted = 0;
+void onSignal(int) { interrupted = 1; }
+
+struct Arguments {
+  std::map<std::string, std::string> values{{"model", "paper_arm"},
+                                            {"action", "/morph_server/morph"},
+                                            {"controller-state", "/marionette_controller/state"},
+                                            {"timeout", "600"}};
+  bool quiet = false, wait_performance = false;
+  std::string get(const std::string& key) const {
+    const auto it = values.find(key);
+    return it == values.end() ? "" : it->second;
+  }
+};
+
+Arguments parse(int argc, char** argv) {
+  Arguments a;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.rfind("__", 0) == 0 || arg.find(":=") != std::string::npos) continue;  // ROS remappings
+    if (arg == "--quiet") { a.quiet = true; continue; }
+    if (arg == "--wait-performance") { a.wait_performance = true; continue; }
+    if (arg == "--help" || arg == "-h") { std::fputs(kUsage, stdout); std::exit(0); }
+    static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance",
+                                  "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout"};
+    bool ok = false;
+    for (const char* k : known) ok |= arg == k;
+    if (!ok) throw MorphError("unknown argument '" + arg + "'\n" + kUsage);
+    if (i + 1 >= argc) throw MorphError("argument " + arg + " needs a value");
+    a.values[arg.substr(2)] = argv[++i];
+  }
+  if (a.get("source").empty()) throw MorphError(std::string("missing --source\n") + kUsage);
+  return a;
+}
+
+double number(const Arguments& a, const std::string& key) {
+  const std::string text = a.get(key);
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0') throw MorphError("--" + key + ": '" + text + "' is not a number");
+  return v;
+}
+
+bool endsWith(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+/// The source motion in a bag: JointState messages (timed by header stamps, or by
+/// their bag times if stamps are zero) or the last JointTrajectory message.
+SourceMotion readSourceBag(const std::string& path, std::string topic) {
+  rosbag::Bag bag;
+  try {
+    bag.open(path, rosbag::bagmode::Read);
+  } catch (const rosbag::BagException& e) {
+    throw MorphError(path + ": cannot read the bag: " + e.what());
+  }
+  if (topic.empty()) {
+    rosbag::View all(bag);
+    std::vector<std::string> candidates;
+    for (const rosbag::ConnectionInfo* c : all.getConnections())
+      if ((c->datatype == "sensor_msgs/JointState" || c->datatype == "trajectory_msgs/JointTrajectory") &&
+          std::find(candidates.begin(), candidates.end(), c->topic) == candidates.end())
+        candidates.push_back(c->topic);
+    if (candidates.empty()) throw MorphError(path + ": no sensor_msgs/JointState or trajectory_msgs/JointTrajectory topic");
+    if (candidates.size() > 1) {
+      std::string list;
+      for (const std::string& t : candidates) list += " " + t;
+      throw MorphError(path + ": several source topics, choose one with --topic:" + list);
+    }
+    topic = candidates.front();
+  }
+  rosbag::View view(bag, rosbag::TopicQuery(topic));
+  if (view.size() == 0) throw MorphError(path + ": no messages on topic " + topic);
+  const std::string where = path + ":" + topic;
+  std::vector<sensor_msgs::JointState> states;
+  std::vector<double> stamps, bag_times;
+  trajectory_msgs::JointTrajectory::ConstPtr trajectory;
+  for (const rosbag::MessageInstance& m : view) {
+    if (auto js = m.instantiate<sensor_msgs::JointState>()) {
+      states.push_back(*js);
+      stamps.push_back(js->header.stamp.toSec());
+      bag_times.push_back(m.getTime().toSec());
+    } else if (auto jt = m.instantiate<trajectory_msgs::JointTrajectory>()) {
+      trajectory = jt;
+    } else {
+      throw MorphError(where + ": messages of type " + m.getDataType() + " are not a source motion");
+    }
+  }
+  if (trajectory && !states.empty()) throw MorphError(where + ": mixes JointState and JointTrajectory messages");
+  if (trajectory) return readSourceMotionMsg(*trajectory, where);
+  const bool stamped = std::all_of(stamps.begin(), stamps.end(), [](double t) { return t > 0; });
+  return readJointStateMsgs(states, stamped ? stamps : bag_times, where);
+}
+
+std::string json(double v) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.10g", v);
+  return std::isfinite(v) ? b : "null";
+}
+
+std::string quoted(const std::string& s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    if (c == '\n') { out += "\\n"; continue; }
+    out += c;
+  }
+  return out + "\"";
+}
+
+void writeSummaryJson(const std::string& path, const std::string& state, const MorphResult& r,
+                      const std::vector<MorphFeedback>& feedback) {
+  std::ostringstream j;
+  j << "{\n  \"status\": " << quoted(state) << ",\n  \"message\": " << quoted(r.message) << ",\n"
+    << "  \"error_code\": " << r.error_code << ",\n  \"iterations\": " << r.iterations << ",\n"
+    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << json(r.final_cost)
+    << ",\n  \"wall_time_s\": " << json(r.wall_time) << ",\n  \"max_loop_residual_m\": " << json(r.max_loop_residual)
+    << ",\n  \"samples\": " << r.trajectory.points.size() << ",\n  \"history\": [";
+  for (size_t i = 0; i < feedback.size(); ++i) {
+    const MorphFeedback& f = feedback[i];
+    j << (i ? ",\n" : "\n") << "    {\"iteration\": " << f.iteration << ", \"cost\": " << json(f.cost)
+      << ", \"descent\": " << json(f.descent) << ", \"method\": " << quoted(f.method) << ", \"step\": " << json(f.step)
+      << ", \"elapsed_s\": " << json(f.elapsed) << "}";
+  }
+  j << "\n  ]\n}\n";
+  writeFileAtomically(path, j.str());
+}
+
+/// A bag of the server's output topics (latched on the server) at the result's stamp.
+void writeResultBag(const std::string& path, const std::string& prefix, const MorphResult& r) {
+  const std::string tmp = path + ".partial";
+  {
+    rosbag::Bag bag(tmp, rosbag::bagmode::Write);
+    const ros::Time t = r.trajectory.header.stamp.isZero() ? ros::TIME_MIN : r.trajectory.header.stamp;
+    bag.write(prefix + "admissible_trajectory", t, r.trajectory);
+    bag.write(prefix + "string_setpoints", t, r.strings);
+    bag.write(prefix + "source_skeleton", t, r.source_skeleton);
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw MorphError(path + ": cannot write the bag");
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "morph_client", ros::init_options::AnonymousName | ros::init_options::NoSigintHandler);
+  std::signal(SIGINT, onSignal);
+  std::signal(SIGTERM, onSignal);
+  try {
+    const Arguments args = parse(argc, argv);
+    const std::string source = args.get("source"), out = args.get("out"), report = args.get("report"),
+                      bag_out = args.get("bag"), plot = args.get("plot");
+    if (!plot.empty()) ::mkdir(plot.c_str(), 0777);
+    for (const std::string& path : {out, report, bag_out, plot.empty() ? plot : plot + "/result.csv"})
+      if (!path.empty()) checkWritable(path);
+    MorphGoal goal;
+    goal.model = args.get("model");
+    goal.map = args.get("map");
+    if (!args.get("max-iterations").empty()) goal.max_iterations = static_cast<int>(number(args, "max-iterations"));
+    if (!args.get("tolerance").empty()) goal.tolerance = number(args, "tolerance");
+    const SourceMotion motion = endsWith(source, ".bag") ? readSourceBag(source, args.get("topic")) : readSourceCsv(source);
+    goal.source = createSourceTrajectoryMsg(motion);
+    const double timeout = number(args, "timeout");
+
+    const std::string action = args.get("action");
+    actionlib::SimpleActionClient<MorphAction> client(action, true);
+    if (!client.waitForServer(ros::Duration(std::min(timeout, 60.0))))
+      throw std::runtime_error("no morph server at " + action + " (is morph_server running?)");
+    uint32_t completed_before = 0;
+    bool have_state = false;
+    PerformanceState last_state;
+    ros::NodeHandle nh;
+    ros::Subscriber state_sub;
+    if (args.wait_performance)
+      state_sub = nh.subscribe<PerformanceState>(args.get("controller-state"), 10, [&](const PerformanceState::ConstPtr& s) {
+        if (!have_state) completed_before = s->completed;
+        have_state = true;
+        last_state = *s;
+      });
+    ros::AsyncSpinner spinner(1);
+    spinner.start();
+
+    std::vector<MorphFeedback> feedback;
+    std::mutex feedback_mutex;
+    const bool quiet = args.quiet;
+    if (!quiet)
+      std::fprintf(stderr, "morph_client: sending %zu samples (%.3f s) of %s to %s\n", motion.times.size(),
+                   motion.duration(), source.c_str(), action.c_str());
+    client.sendGoal(goal, {}, {}, [&](const MorphFeedback::ConstPtr& f) {
+      std::lock_guard<std::mutex> lock(feedback_mutex);
+      feedback.push_back(*f);
+      if (!quiet)
+        std::fprintf(stderr, "iter %2d  cost %.6g  Dh.zeta %.3e  %-8s  step %.4g  (%.3f s)\n", f->iteration, f->cost,
+                     f->descent, f->method.c_str(), f->step, f->elapsed);
+    });
+    const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
+    bool cancelled = false;
+    while (!client.getState().isDone()) {
+      if (interrupted && !cancelled) {
+        std::fprintf(stderr, "morph_client: cancelling the goal\n");
+        client.cancelGoal();
+        cancelled = true;
+      }
+      if (ros::WallTime::now() > deadline) {
+        client.cancelGoal();
+        throw std::runtime_error("no result within --timeout " + args.get("timeout") + " s");
+      }
+      ros::WallDuration(0.01).sleep();
+    }
+    const actionlib::SimpleClientGoalState state = client.getState();
+    const MorphResult::ConstPtr result = client.getResult();
+    if (!result) throw std::runtime_error("the server sent no result (" + state.toString() + ")");
+    if (!quiet) std::fprintf(stderr, "morph_client: %s: %s\n", state.toString().c_str(), result->message.c_str());
+    if (state == actionlib::SimpleClientGoalState::REJECTED) return 2;
+    if (!result->trajectory.points.empty()) {
+      const std::shared_ptr<const Model> model = makeModel(goal.model);
+      const SampledResult samples = readResultMsg(*model, *result);
+      if (!out.empty()) writeResultCsv(out, *model, samples);
+      if (!plot.empty()) {
+        if (samples.desired_states.rows() != static_cast<long>(samples.times.size()))
+          throw MorphError("result.desired: missing, nothing to plot against");
+        writeResultCsv(plot + "/result.csv", *model, samples);
+        writeDesiredCsv(plot + "/desired.csv", *model, samples);
+        writeDrawingCsv(plot + "/drawing.csv", *model, samples);
+        {
+          std::lock_guard<std::mutex> lock(feedback_mutex);
+          writeSummaryJson(plot + "/report.json", state.toString(), *result, feedback);
+        }
+        const std::string command = std::string("/usr/bin/python3 '") + MARIONETTE_MORPH_SOURCE_DIR +
+                                    "/scripts/plot_morph.py' '" + plot + "'";
+        if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
+        if (!quiet) std::fprintf(stderr, "morph_client: plots in %s\n", plot.c_str());
+      }
+      if (!bag_out.empty()) {
+        const std::string ns = action.substr(0, action.find_last_of('/') + 1);
+        writeResultBag(bag_out, ns, *result);
+      }
+    }
+    {
+      std::lock_guard<std::mutex> lock(feedback_mutex);
+      if (!report.empty()) writeSummaryJson(report, state.toString(), *result, feedback);
+    }
+    if (state == actionlib::SimpleClientGoalState::PREEMPTED) return 4;
+    if (state != actionlib::SimpleClientGoalState::SUCCEEDED) return 3;
+    if (args.wait_performance) {
+      if (!quiet) std::fprintf(stderr, "morph_client: waiting for the performance on %s\n", args.get("controller-state").c_str());
+      for (;;) {
+        if (interrupted) return 1;
+        if (ros::WallTime::now() > deadline) throw std::runtime_error("the performance did not finish within --timeout");
+        if (have_state && last_state.state == PerformanceState::FINISHED && last_state.completed > completed_before &&
+            std::abs(last_state.duration - result->trajectory.points.back().time_from_start.toSec()) < 1e-6)
+          break;
+        ros::WallDuration(0.02).sleep();
+      }
+      if (!quiet) std::fprintf(stderr, "morph_client: the performance has played (%.3f s)\n", last_state.duration);
+    }
+    return 0;
+  } catch (const MorphError& e) {
+    std::fprintf(stderr, "morph_client: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "morph_client: %s\n", e.what());
+    return 1;
+  }
+}
