@@ -110,4 +110,10 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(test_cli morph)
   catkin_add_gtest(test_conversions test/test_conversions.cpp)
   target_link_libraries(test_conversions marionette_morph_ros gtest_main)
+
+  # rostests: real roscore, real nodes, real actionlib clients.
+  find_package(rostest REQUIRED)
+  add_rostest_gtest(test_morph_action test/morph_action.test test/ros/test_morph_action.cpp)
+  target_link_libraries(test_morph_action marionette_morph_ros)
+  add_dependencies(test_morph_action morph_server marionette_controller)
 endif()

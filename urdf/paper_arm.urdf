@@ -82,8 +82,11 @@
     <origin xyz="0 -0.15 0"/>  <!-- the string's hook -->
   </joint>
 
-  <!-- The string actuator: a carriage on the rail (string_x) and the string's lower end
-       (string_length below the carriage; it meets the hand when the loop is closed). -->
+  <!-- The string actuator: a carriage on the rail (string_x), and string_length as a
+       joint too, so that every configuration variable in joint_states is in the URDF.
+       The spool frame carries no geometry (the string's direction is not a joint): the
+       string itself is drawn by marionette_controller's markers, from the carriage's
+       control point to the hook. -->
   <link name="string_carriage">
     <visual>
       <geometry><box size="0.03 0.015 0.02"/></geometry>
@@ -97,15 +100,10 @@
     <axis xyz="1 0 0"/>
     <limit lower="-1" upper="1" effort="0" velocity="10"/>
   </joint>
-  <link name="string_end">
-    <visual>
-      <geometry><sphere radius="0.006"/></geometry>
-      <material name="dark"/>
-    </visual>
-  </link>
+  <link name="string_spool"/>
   <joint name="string_length" type="prismatic">
     <parent link="string_carriage"/>
-    <child link="string_end"/>
+    <child link="string_spool"/>
     <axis xyz="0 -1 0"/>
     <limit lower="0" upper="2" effort="0" velocity="10"/>
   </joint>

@@ -1,0 +1,76 @@
+// Shared pieces of the rostests: goals from the package's waving motion, waiting on a
+// predicate with a timeout (never a fixed sleep), and child processes.
+#pragma once
+
+#include <ros/ros.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "marionette_morph/MorphAction.h"
+#include "marionette_morph/io/csv.hpp"
+#include "marionette_morph/ros/conversions.hpp"
+
+extern char** environ;
+
+namespace marionette_morph {
+namespace rostest_helpers {
+
+/// The waving motion of data/waving-arm.csv, up to `until` seconds.
+inline MorphGoal wavingGoal(double until = 1e9) {
+  SourceMotion motion = readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv");
+  size_t n = 0;
+  while (n < motion.times.size() && motion.times[n] <= until + 1e-9) ++n;
+  motion.times.resize(n);
+  motion.positions.conservativeResize(n, Eigen::NoChange);
+  MorphGoal goal;
+  goal.model = "paper_arm";
+  goal.source = createSourceTrajectoryMsg(motion);
+  return goal;
+}
+
+/// Polls `done` every 5 ms until it holds or `timeout` (s, wall time) passes.
+inline bool waitFor(const std::function<bool()>& done, double timeout) {
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
+  while (!done()) {
+    if (ros::WallTime::now() > deadline || !ros::ok()) return false;
+    ros::WallDuration(0.005).sleep();
+  }
+  return true;
+}
+
+/// A child process (argv[0] is a path), interrupted (SIGINT) and reaped on request.
+class ChildProcess {
+ public:
+  explicit ChildProcess(const std::vector<std::string>& argv) {
+    std::vector<char*> args;
+    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    if (posix_spawn(&pid_, args[0], nullptr, nullptr, args.data(), environ) != 0) pid_ = -1;
+  }
+  ~ChildProcess() { stop(); }
+  bool running() const { return pid_ > 0; }
+  /// SIGINT, then waits up to `timeout` s before SIGKILL. Returns the exit status.
+  int stop(double timeout = 10.0) {
+    if (pid_ <= 0) return status_;
+    ::kill(pid_, SIGINT);
+    const bool exited = waitFor([this] { return ::waitpid(pid_, &status_, WNOHANG) == pid_; }, timeout);
+    if (!exited) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, &status_, 0);
+    }
+    pid_ = -1;
+    return status_;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int status_ = -1;
+};
+
+}  // namespace rostest_helpers
+}  // namespace marionette_morph

@@ -1,0 +1,279 @@
+// rostest (test/morph_action.test): the morph action server and the controller on a
+// real roscore, driven by real actionlib clients.
+#include <actionlib/client/simple_action_client.h>
+#include <gtest/gtest.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <cmath>
+#include <limits>
+#include <mutex>
+
+#include "marionette_morph/PerformanceState.h"
+#include "ros_test_helpers.hpp"
+
+using namespace marionette_morph;
+using namespace marionette_morph::rostest_helpers;
+using Client = actionlib::SimpleActionClient<marionette_morph::MorphAction>;
+using State = actionlib::SimpleClientGoalState;
+
+namespace {
+const char* kAction = "/morph_server/morph";
+
+/// Collects the feedback of one goal.
+struct FeedbackLog {
+  std::mutex mutex;
+  std::vector<MorphFeedback> items;
+  void operator()(const MorphFeedbackConstPtr& f) {
+    std::lock_guard<std::mutex> lock(mutex);
+    items.push_back(*f);
+  }
+  size_t size() {
+    std::lock_guard<std::mutex> lock(mutex);
+    return items.size();
+  }
+  int lastIteration() {
+    std::lock_guard<std::mutex> lock(mutex);
+    return items.empty() ? -1 : items.back().iteration;
+  }
+};
+
+void send(Client& client, const MorphGoal& goal, FeedbackLog* log) {
+  if (log)
+    client.sendGoal(goal, Client::SimpleDoneCallback(), Client::SimpleActiveCallback(),
+                    [log](const MorphFeedbackConstPtr& f) { (*log)(f); });
+  else
+    client.sendGoal(goal);
+}
+
+bool done(Client& client, double timeout) {
+  return waitFor([&] { return client.getState().isDone(); }, timeout);
+}
+
+tf2_ros::Buffer* tf_buffer = nullptr;
+}  // namespace
+
+class MorphServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override { ASSERT_TRUE(client.waitForServer(ros::Duration(30.0))) << "no server at " << kAction; }
+  Client client{kAction, true};
+};
+
+TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoalsAreRefused) {
+  FeedbackLog feedback;
+  send(client, wavingGoal(), &feedback);
+  ASSERT_TRUE(waitFor([&] { return feedback.size() >= 1; }, 30.0)) << "no feedback";
+
+  // While it runs, every malformed goal is refused with its fault named.
+  Client bad(kAction, true);
+  ASSERT_TRUE(bad.waitForServer(ros::Duration(10.0)));
+  struct Case {
+    std::string fault, expected;
+    std::function<void(MorphGoal&)> spoil;
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const std::vector<Case> cases = {
+      {"empty trajectory", "goal.source.points: empty trajectory", [](MorphGoal& g) { g.source.points.clear(); }},
+      {"empty model", "goal.model: empty", [](MorphGoal& g) { g.model.clear(); }},
+      {"unknown model", "goal.model: unknown model 'puppet_x' (known models: paper_arm)",
+       [](MorphGoal& g) { g.model = "puppet_x"; }},
+      {"unknown map", "goal.map: unknown map 'no_map'", [](MorphGoal& g) { g.map = "no_map"; }},
+      {"missing joint", "missing joint 'elbow'",
+       [](MorphGoal& g) {
+         g.source.joint_names = {"shoulder"};
+         for (auto& p : g.source.points) p.positions.resize(1);
+       }},
+      {"unknown joint", "unknown joint 'wrist'",
+       [](MorphGoal& g) {
+         g.source.joint_names.push_back("wrist");
+         for (auto& p : g.source.points) p.positions.push_back(0.0);
+       }},
+      {"repeated joint", "goal.source.joint_names[1]: joint 'shoulder' is repeated",
+       [](MorphGoal& g) { g.source.joint_names[1] = "shoulder"; }},
+      {"positions do not match names", "goal.source.points[7].positions: 3 values for 2 joint names",
+       [](MorphGoal& g) { g.source.points[7].positions.push_back(0.0); }},
+      {"time not increasing", "goal.source.points[5].time_from_start",
+       [](MorphGoal& g) { g.source.points[5].time_from_start = g.source.points[4].time_from_start; }},
+      {"NaN", "goal.source.points[3].positions[1] (elbow): NaN", [&](MorphGoal& g) { g.source.points[3].positions[1] = nan; }},
+      {"Inf", "goal.source.points[9].positions[0] (shoulder): Inf", [&](MorphGoal& g) { g.source.points[9].positions[0] = inf; }},
+      {"horizon too long", "horizon 40.000 s is beyond the maximum 30.000 s",
+       [](MorphGoal& g) {
+         g.source.points.resize(41);
+         for (int k = 0; k <= 40; ++k) {
+           g.source.points[k].positions = {0.0, 0.5};
+           g.source.points[k].time_from_start = ros::Duration(k);
+         }
+       }},
+      {"negative iteration limit", "goal.max_iterations", [](MorphGoal& g) { g.max_iterations = -1; }},
+      {"negative tolerance", "goal.tolerance", [](MorphGoal& g) { g.tolerance = -1e-3; }},
+  };
+  for (const Case& c : cases) {
+    MorphGoal goal = wavingGoal(1.0);
+    c.spoil(goal);
+    bad.sendGoal(goal);
+    ASSERT_TRUE(done(bad, 10.0)) << c.fault << ": no answer";
+    EXPECT_EQ(bad.getState(), State::REJECTED) << c.fault;
+    ASSERT_TRUE(bad.getResult()) << c.fault;
+    EXPECT_EQ(bad.getResult()->error_code, MorphResult::INVALID_GOAL) << c.fault;
+    EXPECT_NE(bad.getResult()->message.find(c.expected), std::string::npos)
+        << c.fault << ": message '" << bad.getResult()->message << "' does not contain '" << c.expected << "'";
+    EXPECT_EQ(client.getState(), State::ACTIVE) << "the running goal was disturbed by the " << c.fault << " goal";
+  }
+
+  ASSERT_TRUE(done(client, 240.0)) << "the waving morph did not finish";
+  ASSERT_EQ(client.getState(), State::SUCCEEDED) << client.getState().getText();
+  const MorphResultConstPtr result = client.getResult();
+  EXPECT_EQ(result->error_code, MorphResult::SUCCESSFUL);
+  EXPECT_TRUE(result->converged);
+  EXPECT_LE(result->iterations, 15);
+  EXPECT_LT(result->final_cost, 39.7);
+  EXPECT_LT(result->max_loop_residual, 1e-9);
+  ASSERT_EQ(result->trajectory.points.size(), 1001u);
+  EXPECT_EQ(result->trajectory.joint_names, (std::vector<std::string>{"shoulder", "elbow", "string_x", "string_length"}));
+  ASSERT_EQ(result->strings.points.size(), 1001u);
+  ASSERT_EQ(result->desired.points.size(), 1001u);
+  ASSERT_FALSE(result->source_skeleton.frames.empty());
+  // One feedback per iteration (iterate 0 included), matching the cost history.
+  ASSERT_EQ(feedback.size(), result->cost_history.size());
+  for (size_t i = 0; i < feedback.items.size(); ++i) {
+    EXPECT_EQ(feedback.items[i].iteration, static_cast<int>(i));
+    EXPECT_DOUBLE_EQ(feedback.items[i].cost, result->cost_history[i]);
+    EXPECT_TRUE(feedback.items[i].method == "steepest" || feedback.items[i].method == "newton");
+    if (i > 0) {
+      EXPECT_GE(feedback.items[i].elapsed, feedback.items[i - 1].elapsed);
+    }
+  }
+  EXPECT_EQ(feedback.items.back().method, "newton");
+  // The strings pull everywhere on this motion.
+  for (const auto& p : result->strings.points) ASSERT_GT(p.strings[0].tension, 0.0);
+
+  // The latched topics carry this result.
+  ros::NodeHandle nh;
+  trajectory_msgs::JointTrajectoryConstPtr latched;
+  StringTrajectoryConstPtr latched_strings;
+  auto s1 = nh.subscribe<trajectory_msgs::JointTrajectory>("/morph_server/admissible_trajectory", 1,
+                                                           [&](const trajectory_msgs::JointTrajectoryConstPtr& m) { latched = m; });
+  auto s2 = nh.subscribe<StringTrajectory>("/morph_server/string_setpoints", 1,
+                                           [&](const StringTrajectoryConstPtr& m) { latched_strings = m; });
+  ASSERT_TRUE(waitFor([&] { return latched && latched_strings; }, 10.0)) << "the latched topics did not arrive";
+  EXPECT_EQ(latched->header.stamp, result->trajectory.header.stamp);
+  EXPECT_EQ(latched_strings->header.stamp, result->trajectory.header.stamp);
+  EXPECT_EQ(latched->points.size(), 1001u);
+  EXPECT_DOUBLE_EQ(latched->points[500].positions[0], result->trajectory.points[500].positions[0]);
+
+  // The controller plays it: joint_states at the configured rate, every variable.
+  double rate = 0.0;
+  ros::NodeHandle("~").param("expected_rate", rate, 100.0);
+  std::mutex joint_mutex;
+  int joint_count = 0;
+  sensor_msgs::JointState last_joints;
+  auto s3 = nh.subscribe<sensor_msgs::JointState>("/joint_states", 100, [&](const sensor_msgs::JointStateConstPtr& m) {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    ++joint_count;
+    last_joints = *m;
+  });
+  ASSERT_TRUE(waitFor([&] { std::lock_guard<std::mutex> l(joint_mutex); return joint_count > 0; }, 10.0))
+      << "no joint_states from the controller";
+  const ros::WallTime t0 = ros::WallTime::now();
+  int c0;
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    c0 = joint_count;
+  }
+  waitFor([&] { return (ros::WallTime::now() - t0).toSec() >= 2.0; }, 3.0);
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    const double measured = (joint_count - c0) / (ros::WallTime::now() - t0).toSec();
+    EXPECT_NEAR(measured, rate, 0.2 * rate) << "joint_states rate";
+    EXPECT_EQ(last_joints.name, result->trajectory.joint_names);
+  }
+
+  // tf: the bodies (robot_state_publisher from the URDF) and the string's control
+  // point (the controller), at the stamp of one joint_states message: the hand is one
+  // string length away from the control point (the loop is closed in tf too).
+  sensor_msgs::JointState joints;
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    joints = last_joints;
+  }
+  const ros::Time stamp = joints.header.stamp;
+  ASSERT_TRUE(tf_buffer->canTransform("world", "hand", stamp, ros::Duration(10.0)));
+  ASSERT_TRUE(tf_buffer->canTransform("model_world", "string_control_point", stamp, ros::Duration(10.0)));
+  const auto hand = tf_buffer->lookupTransform("model_world", "hand", stamp);
+  const auto control = tf_buffer->lookupTransform("model_world", "string_control_point", stamp);
+  const double distance = std::hypot(hand.transform.translation.x - control.transform.translation.x,
+                                     hand.transform.translation.y - control.transform.translation.y);
+  EXPECT_NEAR(distance, joints.position[3], 1e-6) << "tf: the hand is not string_length from the control point";
+  EXPECT_NEAR(control.transform.translation.x, joints.position[2], 1e-12);  // string_x
+  EXPECT_NEAR(control.transform.translation.y, 0.45, 1e-12);                // on the rail
+}
+
+TEST_F(MorphServerTest, CancelIsPreemptedWithinHalfASecondWithTheBestAdmissibleTrajectory) {
+  FeedbackLog feedback;
+  send(client, wavingGoal(), &feedback);
+  ASSERT_TRUE(waitFor([&] { return feedback.lastIteration() >= 2; }, 60.0));
+  const ros::WallTime asked = ros::WallTime::now();
+  client.cancelGoal();
+  ASSERT_TRUE(done(client, 5.0));
+  const double latency = (ros::WallTime::now() - asked).toSec();
+  EXPECT_LT(latency, 0.5) << "cancel took " << latency << " s";
+  EXPECT_EQ(client.getState(), State::PREEMPTED);
+  const MorphResultConstPtr result = client.getResult();
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->error_code, MorphResult::PREEMPTED);
+  EXPECT_FALSE(result->converged);
+  EXPECT_NE(result->message.find("cancelled by the client"), std::string::npos) << result->message;
+  EXPECT_EQ(result->trajectory.points.size(), 1001u);
+  EXPECT_LT(result->max_loop_residual, 1e-9);
+  ASSERT_GE(result->cost_history.size(), 3u);
+  EXPECT_LE(result->final_cost, result->cost_history.front());
+}
+
+TEST_F(MorphServerTest, NewGoalPreemptsTheRunningOneAndSucceeds) {
+  FeedbackLog feedback;
+  send(client, wavingGoal(), &feedback);
+  ASSERT_TRUE(waitFor([&] { return feedback.size() >= 1; }, 60.0));
+  Client second(kAction, true);
+  ASSERT_TRUE(second.waitForServer(ros::Duration(10.0)));
+  second.sendGoal(wavingGoal(2.0));
+  ASSERT_TRUE(done(client, 5.0));
+  EXPECT_EQ(client.getState(), State::PREEMPTED);
+  EXPECT_NE(client.getResult()->message.find("preempted by a newer goal"), std::string::npos)
+      << client.getResult()->message;
+  EXPECT_FALSE(client.getResult()->trajectory.points.empty());
+  ASSERT_TRUE(done(second, 120.0));
+  EXPECT_EQ(second.getState(), State::SUCCEEDED) << second.getState().getText();
+  EXPECT_EQ(second.getResult()->trajectory.points.size(), 201u);
+}
+
+TEST_F(MorphServerTest, IterationLimitIsAbortedButCarriesTheBestAdmissibleTrajectory) {
+  MorphGoal goal = wavingGoal(2.0);
+  goal.max_iterations = 1;
+  goal.map = "paper_arm_gentle";
+  client.sendGoal(goal);
+  ASSERT_TRUE(done(client, 120.0));
+  EXPECT_EQ(client.getState(), State::ABORTED);
+  const MorphResultConstPtr result = client.getResult();
+  EXPECT_EQ(result->error_code, MorphResult::NOT_CONVERGED);
+  EXPECT_FALSE(result->converged);
+  EXPECT_EQ(result->iterations, 1);
+  ASSERT_EQ(result->trajectory.points.size(), 201u);
+  EXPECT_LT(result->max_loop_residual, 1e-9);
+  EXPECT_LT(result->final_cost, result->cost_history.front());
+  // The gentle map halves the source's shoulder angle.
+  const MorphGoal source = wavingGoal(2.0);
+  EXPECT_NEAR(result->desired.points[200].positions[0], 0.5 * source.source.points[200].positions[0], 1e-9);
+}
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_morph_action");
+  ros::NodeHandle nh;
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  tf2_ros::Buffer buffer;
+  tf2_ros::TransformListener listener(buffer);
+  tf_buffer = &buffer;
+  const int status = RUN_ALL_TESTS();
+  ros::shutdown();
+  return status;
+}
