@@ -116,4 +116,15 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest_gtest(test_morph_action test/morph_action.test test/ros/test_morph_action.cpp)
   target_link_libraries(test_morph_action marionette_morph_ros)
   add_dependencies(test_morph_action morph_server marionette_controller)
+  add_rostest_gtest(test_bag_playback test/bag_playback.test test/ros/test_bag_playback.cpp)
+  target_link_libraries(test_bag_playback marionette_morph_ros)
+  target_compile_definitions(test_bag_playback PRIVATE
+    MORPH_SERVER_EXECUTABLE="$<TARGET_FILE:morph_server>"
+    MARIONETTE_CONTROLLER_EXECUTABLE="$<TARGET_FILE:marionette_controller>")
+  add_dependencies(test_bag_playback morph_server marionette_controller)
+  add_rostest_gtest(test_rviz_screenshot test/rviz_screenshot.test test/ros/test_rviz_screenshot.cpp)
+  target_link_libraries(test_rviz_screenshot marionette_morph_ros)
+  target_compile_definitions(test_rviz_screenshot PRIVATE
+    SCREENSHOT_PATH="${PROJECT_BINARY_DIR}/rviz_demo.png")
+  add_dependencies(test_rviz_screenshot morph_server marionette_controller morph_client)
 endif()

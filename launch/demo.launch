@@ -5,6 +5,7 @@
   <arg name="model" default="paper_arm"/>
   <arg name="source" default="$(find marionette_morph)/data/waving-arm.csv"/>
   <arg name="out_dir" default="$(env PWD)"/>
+  <arg name="plot_dir" default="$(arg out_dir)/plots"/>
   <arg name="rviz" default="false"/>
 
   <include file="$(find marionette_morph)/launch/morph.launch">
@@ -14,5 +15,6 @@
 
   <node name="morph_client" pkg="marionette_morph" type="morph_client" output="screen" required="true"
         args="--model $(arg model) --source $(arg source) --out $(arg out_dir)/result.csv
-              --report $(arg out_dir)/report.json --bag $(arg out_dir)/result.bag --wait-performance"/>
+              --report $(arg out_dir)/report.json --bag $(arg out_dir)/result.bag
+              --plot $(arg plot_dir) --wait-performance"/>
 </launch>

@@ -18,7 +18,7 @@
 // Parameters: ~rate (Hz, 100), ~loop (false: hold the last sample at the end),
 //   ~autostart (true: play each new performance at once), ~show_source (true),
 //   ~source_offset ([x, y, z] m, where the source skeleton is drawn relative to the
-//   marionette, default [0.4, 0, 0]).
+//   marionette, default [-0.5, 0, 0]).
 #pragma once
 
 #include <ros/ros.h>
@@ -53,7 +53,7 @@ class MarionetteController {
   ros::NodeHandle nh_, private_nh_;
   double rate_ = 100.0;
   bool loop_ = false, autostart_ = true, show_source_ = true;
-  std::vector<double> source_offset_{0.4, 0.0, 0.0};
+  std::vector<double> source_offset_{-0.5, 0.0, 0.0};
   ros::Subscriber trajectory_sub_, strings_sub_, skeleton_sub_;
   ros::Publisher joint_pub_, setpoint_pub_, marker_pub_, state_pub_;
   ros::ServiceServer start_srv_, stop_srv_;

@@ -1,0 +1,83 @@
+// rostest (test/rviz_screenshot.test): rviz with the package's config while the waving
+// demo plays (on the X display in $DISPLAY, e.g. Xvfb), saved as a PNG and checked
+// to be a picture, not a blank window. Not compared pixel by pixel.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <mutex>
+
+#include "marionette_morph/PerformanceState.h"
+#include "ros_test_helpers.hpp"
+
+using namespace marionette_morph;
+using namespace marionette_morph::rostest_helpers;
+
+namespace {
+std::vector<std::string> subscribersOf(const std::string& topic) {
+  XmlRpc::XmlRpcValue request, response, payload;
+  request[0] = ros::this_node::getName();
+  std::vector<std::string> nodes;
+  if (!ros::master::execute("getSystemState", request, response, payload, false)) return nodes;
+  for (int i = 0; i < payload[1].size(); ++i)
+    if (static_cast<std::string>(payload[1][i][0]) == topic)
+      for (int j = 0; j < payload[1][i][1].size(); ++j) nodes.push_back(payload[1][i][1][j]);
+  return nodes;
+}
+
+std::string run(const std::string& command) {
+  std::string out;
+  if (std::FILE* pipe = ::popen(command.c_str(), "r")) {
+    char buffer[256];
+    while (std::fgets(buffer, sizeof(buffer), pipe)) out += buffer;
+    ::pclose(pipe);
+  }
+  return out;
+}
+}  // namespace
+
+TEST(RvizScreenshot, DemoPlaysInRvizAndTheShotIsNotBlank) {
+  ASSERT_TRUE(std::getenv("DISPLAY")) << "no X display: run under Xvfb (scripts/test does)";
+  ros::NodeHandle nh;
+  std::mutex mutex;
+  PerformanceState state;
+  auto sub = nh.subscribe<PerformanceState>("/marionette_controller/state", 10, [&](const PerformanceStateConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex);
+    state = *m;
+  });
+  ASSERT_TRUE(waitFor([] {
+    for (const std::string& n : subscribersOf("/marionette_controller/markers"))
+      if (n == "/rviz") return true;
+    return false;
+  }, 60.0)) << "rviz did not subscribe to the markers";
+  ASSERT_TRUE(waitFor([&] {
+    std::lock_guard<std::mutex> lock(mutex);
+    return state.state == PerformanceState::PLAYING && state.time > 1.5;
+  }, 240.0)) << "the demo's performance did not start playing";
+  const std::string path = SCREENSHOT_PATH;
+  std::remove(path.c_str());
+  // Taken while it plays: the window root of the display, as a PNG.
+  ASSERT_EQ(std::system(("/usr/bin/import -window root '" + path + "'").c_str()), 0) << "import failed";
+  const std::string stats = run("/usr/bin/identify -format '%m %w %h %k %[fx:standard_deviation]' '" + path + "'");
+  char format[16] = {0};
+  int width = 0, height = 0, colors = 0;
+  double deviation = 0.0;
+  ASSERT_EQ(std::sscanf(stats.c_str(), "%15s %d %d %d %lf", format, &width, &height, &colors, &deviation), 5) << stats;
+  EXPECT_STREQ(format, "PNG");
+  EXPECT_GE(width, 640);
+  EXPECT_GE(height, 480);
+  EXPECT_GT(colors, 50) << "too few colours for rviz with a model: " << stats;
+  EXPECT_GT(deviation, 0.02) << "the shot is (nearly) one colour: " << stats;
+  std::printf("screenshot: %s (%s)\n", path.c_str(), stats.c_str());
+}
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_rviz_screenshot");
+  ros::NodeHandle nh;
+  ros::AsyncSpinner spinner(1);
+  spinner.start();
+  const int status = RUN_ALL_TESTS();
+  ros::shutdown();
+  return status;
+}
