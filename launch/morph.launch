@@ -24,7 +24,10 @@
     <remap from="source_skeleton" to="/morph_server/source_skeleton"/>
   </node>
 
-  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher"/>
+  <!-- publish_frequency above the controller's rate: no joint_states skipped -->
+  <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher">
+    <param name="publish_frequency" value="1000"/>
+  </node>
 
   <node if="$(arg rviz)" name="rviz" pkg="rviz" type="rviz"
         args="-d $(find marionette_morph)/rviz/marionette.rviz"/>

@@ -11,10 +11,10 @@
 
   <link name="world"/>
   <link name="model_world">
-    <!-- the string's control rail: y = h = 0.45 m (drawn from x = -0.8 to 1.6 m) -->
+    <!-- the string's control rail: y = h = 0.45 m (drawn from x = -0.8 to 2.2 m) -->
     <visual>
-      <origin xyz="0.4 0.45 0" rpy="0 1.5707963 0"/>
-      <geometry><cylinder radius="0.003" length="2.4"/></geometry>
+      <origin xyz="0.7 0.45 0" rpy="0 1.5707963 0"/>
+      <geometry><cylinder radius="0.004" length="3.0"/></geometry>
       <material name="rail"/>
     </visual>
     <visual>

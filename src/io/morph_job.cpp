@@ -109,6 +109,7 @@ MorphConfig configFromYaml(const std::string& model_name, const YAML::Node& root
 }  // namespace
 
 MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path) {
+  makeModel(model_name);  // an unknown model is named before its file is looked for
   const std::string path = config_path.empty() ? defaultConfigPath(model_name) : config_path;
   YAML::Node root;
   try {

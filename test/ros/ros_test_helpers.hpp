@@ -54,6 +54,14 @@ class ChildProcess {
   }
   ~ChildProcess() { stop(); }
   bool running() const { return pid_ > 0; }
+  /// Waits up to `timeout` s for the process to exit by itself; its status in *status.
+  bool waitExit(double timeout, int* status = nullptr) {
+    if (pid_ <= 0) return true;
+    if (!waitFor([this] { return ::waitpid(pid_, &status_, WNOHANG) == pid_; }, timeout)) return false;
+    pid_ = -1;
+    if (status) *status = status_;
+    return true;
+  }
   /// SIGINT, then waits up to `timeout` s before SIGKILL. Returns the exit status.
   int stop(double timeout = 10.0) {
     if (pid_ <= 0) return status_;

@@ -51,7 +51,8 @@ TEST(BagPlayback, RecordedServerOutputDrivesTheControllerWithNoServerRunning) {
 
   // 1. A real server and rosbag record of its output topics.
   ChildProcess server({MORPH_SERVER_EXECUTABLE});
-  std::vector<std::string> record = {"/usr/bin/rosbag", "record", "--quiet", "-O", bag_path};
+  // --limit 1: it closes the bag and exits by itself once each topic has one message.
+  std::vector<std::string> record = {"/usr/bin/rosbag", "record", "--quiet", "--limit=1", "-O", bag_path};
   record.insert(record.end(), kTopics.begin(), kTopics.end());
   ChildProcess recorder(record);
   ASSERT_TRUE(server.running() && recorder.running());
@@ -64,8 +65,11 @@ TEST(BagPlayback, RecordedServerOutputDrivesTheControllerWithNoServerRunning) {
   ASSERT_EQ(client.getState(), actionlib::SimpleClientGoalState::SUCCEEDED) << client.getState().getText();
   const MorphResultConstPtr result = client.getResult();
 
-  // 2. Stop both; the bag holds one message per topic, stamped like the result.
-  EXPECT_EQ(recorder.stop(), 0) << "rosbag record did not exit cleanly";
+  // 2. The recorder ends; stop the server. The bag holds one message per topic,
+  // stamped like the result.
+  int record_status = -1;
+  ASSERT_TRUE(recorder.waitExit(30.0, &record_status)) << "rosbag record did not get a message on every topic";
+  EXPECT_EQ(record_status, 0) << "rosbag record did not exit cleanly";
   server.stop();
   ASSERT_TRUE(waitFor([] { return !nodeAlive("/morph_server"); }, 10.0)) << "the server is still registered";
   ASSERT_TRUE(fileExists(bag_path)) << bag_path;
