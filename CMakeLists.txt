@@ -122,6 +122,10 @@ if(CATKIN_ENABLE_TESTING)
     MORPH_SERVER_EXECUTABLE="$<TARGET_FILE:morph_server>"
     MARIONETTE_CONTROLLER_EXECUTABLE="$<TARGET_FILE:marionette_controller>")
   add_dependencies(test_bag_playback morph_server marionette_controller)
+  add_rostest_gtest(test_client test/client.test test/ros/test_client.cpp)
+  target_link_libraries(test_client marionette_morph_ros)
+  target_compile_definitions(test_client PRIVATE MORPH_CLIENT_EXECUTABLE="$<TARGET_FILE:morph_client>")
+  add_dependencies(test_client morph_server morph_client)
   add_rostest_gtest(test_rviz_screenshot test/rviz_screenshot.test test/ros/test_rviz_screenshot.cpp)
   target_link_libraries(test_rviz_screenshot marionette_morph_ros)
   target_compile_definitions(test_rviz_screenshot PRIVATE

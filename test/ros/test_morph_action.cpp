@@ -2,6 +2,7 @@
 // real roscore, driven by real actionlib clients.
 #include <actionlib/client/simple_action_client.h>
 #include <gtest/gtest.h>
+#include <std_srvs/Trigger.h>
 #include <tf2_ros/transform_listener.h>
 
 #include <cmath>
@@ -205,6 +206,46 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
   EXPECT_NEAR(distance, joints.position[3], 1e-6) << "tf: the hand is not string_length from the control point";
   EXPECT_NEAR(control.transform.translation.x, joints.position[2], 1e-12);  // string_x
   EXPECT_NEAR(control.transform.translation.y, 0.45, 1e-12);                // on the rail
+
+  // ~stop holds the performance where it is; ~start plays it again from the beginning.
+  std::mutex state_mutex;
+  PerformanceState state;
+  auto s4 = nh.subscribe<PerformanceState>("/marionette_controller/state", 10, [&](const PerformanceStateConstPtr& m) {
+    std::lock_guard<std::mutex> lock(state_mutex);
+    state = *m;
+  });
+  auto stateIs = [&](const std::string& s) {
+    std::lock_guard<std::mutex> lock(state_mutex);
+    return state.state == s;
+  };
+  std_srvs::Trigger trigger;
+  ASSERT_TRUE(ros::service::call("/marionette_controller/stop", trigger));
+  EXPECT_TRUE(trigger.response.success) << trigger.response.message;
+  ASSERT_TRUE(waitFor([&] { return stateIs(PerformanceState::STOPPED); }, 5.0));
+  sensor_msgs::JointState held;
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    c0 = joint_count;
+  }
+  ASSERT_TRUE(waitFor([&] { std::lock_guard<std::mutex> l(joint_mutex); return joint_count >= c0 + 5; }, 5.0));
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    held = last_joints;
+  }
+  ASSERT_TRUE(waitFor([&] { std::lock_guard<std::mutex> l(joint_mutex); return joint_count >= c0 + 10; }, 5.0));
+  {
+    std::lock_guard<std::mutex> lock(joint_mutex);
+    EXPECT_EQ(last_joints.position, held.position) << "a stopped performance moved";
+    EXPECT_GT(last_joints.header.stamp, held.header.stamp);  // still streaming
+  }
+  ASSERT_TRUE(ros::service::call("/marionette_controller/start", trigger));
+  EXPECT_TRUE(trigger.response.success) << trigger.response.message;
+  ASSERT_TRUE(waitFor([&] { return stateIs(PerformanceState::PLAYING); }, 5.0));
+  {
+    std::lock_guard<std::mutex> lock(state_mutex);
+    EXPECT_LT(state.time, 1.0) << "start did not restart from the beginning";
+    EXPECT_DOUBLE_EQ(state.duration, 10.0);
+  }
 }
 
 TEST_F(MorphServerTest, CancelIsPreemptedWithinHalfASecondWithTheBestAdmissibleTrajectory) {
@@ -216,6 +257,7 @@ TEST_F(MorphServerTest, CancelIsPreemptedWithinHalfASecondWithTheBestAdmissibleT
   ASSERT_TRUE(done(client, 5.0));
   const double latency = (ros::WallTime::now() - asked).toSec();
   EXPECT_LT(latency, 0.5) << "cancel took " << latency << " s";
+  std::printf("cancel latency (cancelGoal to the preempted result at the client): %.3f s\n", latency);
   EXPECT_EQ(client.getState(), State::PREEMPTED);
   const MorphResultConstPtr result = client.getResult();
   ASSERT_TRUE(result);
