@@ -46,6 +46,7 @@ add_library(marionette_morph_core STATIC
   src/mapping/source_map.cpp
   src/mapping/skeleton.cpp
   src/io/csv.cpp
+  src/io/bvh.cpp
   src/io/result_writer.cpp
   src/io/morph_job.cpp
 )
@@ -108,6 +109,8 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_cli PRIVATE
     MORPH_EXECUTABLE="$<TARGET_FILE:morph>")
   add_dependencies(test_cli morph)
+  catkin_add_gtest(test_bvh test/test_bvh.cpp)
+  target_link_libraries(test_bvh marionette_morph_core gtest_main)
   catkin_add_gtest(test_conversions test/test_conversions.cpp)
   target_link_libraries(test_conversions marionette_morph_ros gtest_main)
 

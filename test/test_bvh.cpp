@@ -1,0 +1,160 @@
+// The BVH reader: hierarchy, offsets, channels in any order, root translation, frames,
+// frame time; forward kinematics; errors that name line and token; the real CMU file.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "marionette_morph/io/bvh.hpp"
+
+using namespace marionette_morph;
+
+namespace {
+// Root with translation channels in an unusual order, a child whose rotations are
+// listed X, Z, Y, and an End Site.
+const char* kTwoJoints = R"(HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Zposition Xposition Yposition Zrotation Yrotation Xrotation
+  JOINT Arm
+  {
+    OFFSET 0 1 0
+    CHANNELS 3 Xrotation Zrotation Yrotation
+    End Site
+    {
+      OFFSET 2 0 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.1
+3 1 2 90 0 0 0 0 0
+0 0 0 0 0 0 30 45 60
+)";
+
+std::string errorOf(const std::string& text) {
+  try {
+    parseBvh(text, "test.bvh");
+  } catch (const MorphError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return text.replace(at, from.size(), to);
+}
+}  // namespace
+
+TEST(Bvh, HierarchyChannelsAndFramesAreRead) {
+  const BvhMotion m = parseBvh(kTwoJoints, "test.bvh");
+  ASSERT_EQ(m.joints.size(), 3u);
+  EXPECT_EQ(m.joints[0].name, "Hips");
+  EXPECT_EQ(m.joints[1].name, "Arm");
+  EXPECT_EQ(m.joints[1].parent, 0);
+  EXPECT_TRUE(m.joints[2].end_site);
+  EXPECT_EQ(m.joints[2].name, "Arm_end");
+  EXPECT_EQ(m.numChannels(), 9);
+  EXPECT_EQ(m.numFrames(), 2);
+  EXPECT_DOUBLE_EQ(m.frame_time, 0.1);
+  EXPECT_EQ(m.joints[1].first_channel, 6);
+  EXPECT_NEAR(m.frames(0, 3), M_PI / 2, 1e-15);  // degrees become radians
+  EXPECT_DOUBLE_EQ(m.frames(0, 0), 3.0);         // positions stay as they are
+}
+
+TEST(Bvh, RootTranslationInAnyOrderAndRotationsComposeInListedOrder) {
+  const BvhMotion m = parseBvh(kTwoJoints, "test.bvh");
+  // Frame 0: root at (x, y, z) = (1, 2, 3) (listed Z X Y), turned 90 degrees about z.
+  EXPECT_TRUE(m.localTranslation(0, 0).isApprox(Vector3(1, 2, 3)));
+  std::vector<Vector3> p = m.worldPositions(0);
+  EXPECT_TRUE(p[0].isApprox(Vector3(1, 2, 3)));
+  EXPECT_LT((p[1] - Vector3(1 - 1, 2, 3)).norm(), 1e-12) << p[1].transpose();  // Rz(90) (0,1,0) = (-1,0,0)
+  EXPECT_LT((p[2] - Vector3(0, 2 + 2, 3)).norm(), 1e-12) << p[2].transpose();  // Rz(90) (2,0,0) = (0,2,0)
+  // Frame 1: the arm's channels X=30, Z=45, Y=60 compose as Rx Rz Ry.
+  const double d = M_PI / 180;
+  const Matrix3 expected = (Eigen::AngleAxisd(30 * d, Vector3::UnitX()) * Eigen::AngleAxisd(45 * d, Vector3::UnitZ()) *
+                            Eigen::AngleAxisd(60 * d, Vector3::UnitY())).toRotationMatrix();
+  EXPECT_LT((m.localRotation(1, 1) - expected).norm(), 1e-14);
+  p = m.worldPositions(1);
+  EXPECT_LT((p[2] - (Vector3(0, 1, 0) + expected * Vector3(2, 0, 0))).norm(), 1e-12);
+}
+
+TEST(Bvh, MalformedFilesNameLineAndToken) {
+  const std::string good = kTwoJoints;
+  struct Case {
+    std::string text, expected;
+  };
+  const std::vector<Case> cases = {
+      {"", "test.bvh:1: expected 'HIERARCHY' at the start of a BVH file, found '<end of file>'"},
+      {replaced(good, "ROOT Hips\n{", "ROOT Hips\n"), "test.bvh:4: expected '{' after joint Hips, found 'OFFSET'"},
+      {replaced(good, "Zrotation Yrotation", "Wrotation Yrotation"), "test.bvh:5: unknown channel 'Wrotation'"},
+      {replaced(good, "OFFSET 0 1 0", "OFFSET 0 one 0"), "test.bvh:8: expected a number for the OFFSET of Arm, found 'one'"},
+      {replaced(good, "CHANNELS 3 Xrotation", "CHANNELS 7 Xrotation"), "test.bvh:9: joint Arm: CHANNELS count 7 is not 0 to 6"},
+      {replaced(good, "    }\n  }\n}", "    }\n  }\n"), "expected 'MOTION'"},
+      {replaced(good, "JOINT Arm", "JOINT Hips"), "joint name 'Hips' is used twice"},
+      {replaced(good, "Frames: 2", "Frames: 3"), "frame 2 of 3 is missing"},
+      {replaced(good, "Frames: 2", "Frames: 1"), "test.bvh:20: more frames than 'Frames: 1'"},
+      {replaced(good, "Frame Time: 0.1", "Frame Time: -0.1"), "test.bvh:18: Frame Time: must be > 0 s"},
+      {replaced(good, "3 1 2 90 0 0 0 0 0", "3 1 2 90 0 0 0 0"), "test.bvh:19: frame 0 has 8 values, the hierarchy needs 9"},
+      {replaced(good, "3 1 2 90 0 0 0 0 0", "3 1 2 90 0 0 0 0 0 7"), "test.bvh:19: frame 0 has more than 9 values"},
+      {replaced(good, "0 0 0 0 0 0 30 45 60", "0 0 0 0 0 0 30 nan 60"), "test.bvh:20: expected a number for frame 1 channel 7, found 'nan'"},
+  };
+  for (const Case& c : cases) {
+    const std::string error = errorOf(c.text);
+    EXPECT_NE(error.find(c.expected), std::string::npos) << "got: '" << error << "'\nwanted: '" << c.expected << "'";
+  }
+  EXPECT_NE(errorOf("HIERARCHY\nROOT").find("test.bvh:2:"), std::string::npos);  // truncated: no crash
+  try {
+    readBvh("/nonexistent/walk.bvh");
+    FAIL();
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/walk.bvh: cannot open"), std::string::npos);
+  }
+}
+
+TEST(Bvh, TheCmuRecordingIsRead) {
+  const BvhMotion m = readBvh(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh");
+  EXPECT_EQ(m.numFrames(), 2752);
+  EXPECT_NEAR(m.frame_time, 1.0 / 120.0, 1e-6);
+  int joints = 0;
+  for (const BvhJoint& j : m.joints) joints += !j.end_site;
+  EXPECT_EQ(joints, 31);
+  EXPECT_EQ(m.numChannels(), 6 + 30 * 3);
+  EXPECT_TRUE(m.frames.allFinite());
+  // y is up: the head is above the hips and the feet below them, at every tenth frame.
+  const int hips = m.jointIndex("Hips"), head = m.jointIndex("Head"), foot = m.jointIndex("LeftFoot");
+  ASSERT_GE(head, 0);
+  ASSERT_GE(foot, 0);
+  for (int k = 0; k < m.numFrames(); k += 10) {
+    const std::vector<Vector3> p = m.worldPositions(k);
+    EXPECT_GT(p[head].y(), p[hips].y()) << k;
+    EXPECT_LT(p[foot].y(), p[hips].y()) << k;
+  }
+}
+
+TEST(Bvh, TruncatedOrCorruptedFilesGiveErrorsNotCrashes) {
+  const std::string good = kTwoJoints;
+  int errors = 0;
+  for (size_t n = 0; n < good.size(); ++n) {
+    try {
+      parseBvh(good.substr(0, n), "cut.bvh");
+    } catch (const MorphError& e) {
+      ++errors;
+      EXPECT_EQ(std::string(e.what()).rfind("cut.bvh:", 0), 0u) << e.what();
+    }
+  }
+  EXPECT_GT(errors, static_cast<int>(good.size()) - 40);  // only cuts inside the last frame line can parse
+  std::srand(7);
+  for (int trial = 0; trial < 300; ++trial) {
+    std::string bad = good;
+    bad[std::rand() % bad.size()] = "{}x-.9 \n"[std::rand() % 8];
+    try {
+      parseBvh(bad, "corrupt.bvh");
+    } catch (const MorphError&) {
+    }
+  }
+}
