@@ -15,6 +15,7 @@ find_package(catkin REQUIRED COMPONENTS message_generation ${ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(SUNDIALS REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
+find_package(urdfdom REQUIRED)  # the URDF parser only (no ROS): model files
 
 add_message_files(FILES
   StringState.msg StringTrajectoryPoint.msg StringTrajectory.msg StringSetpoints.msg
@@ -34,6 +35,7 @@ add_library(marionette_morph_core STATIC
   src/core/model.cpp
   src/core/model_derivatives.cpp
   src/core/paper_arm.cpp
+  src/core/statics.cpp
   src/integration/dense_trajectory.cpp
   src/integration/cvodes_integrator.cpp
   src/pronto/cost.cpp
@@ -47,12 +49,14 @@ add_library(marionette_morph_core STATIC
   src/mapping/skeleton.cpp
   src/io/csv.cpp
   src/io/bvh.cpp
+  src/io/model_file.cpp
   src/io/result_writer.cpp
   src/io/morph_job.cpp
 )
 target_include_directories(marionette_morph_core PUBLIC include)
 target_link_libraries(marionette_morph_core PUBLIC Eigen3::Eigen yaml-cpp
-  SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense)
+  SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense
+  urdfdom::urdfdom_model)
 target_compile_definitions(marionette_morph_core PUBLIC
   MARIONETTE_MORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(marionette_morph_core PROPERTIES POSITION_INDEPENDENT_CODE ON)

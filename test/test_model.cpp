@@ -3,10 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <fstream>
 #include <random>
 
 #include "marionette_morph/core/model.hpp"
 #include "marionette_morph/core/paper_arm.hpp"
+#include "marionette_morph/core/statics.hpp"
+#include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
 
 namespace marionette_morph {
@@ -173,6 +176,93 @@ TEST(ModelDescription, BadDescriptionsAreRejectedWithTheirName) {
   d = paperArmDescription();
   d.kinematic_variables.push_back("elbow");
   EXPECT_THROW(Model m(d), MorphError);
+}
+
+
+TEST(Statics, GravityForcesAreTheGradientOfThePotential) {
+  const Model model(paperArmDescription());
+  Vector q = model.restState().head(model.numConfiguration());
+  q[0] = 0.4;
+  q[1] = 0.9;
+  const Vector g = gravityForces(model, q);
+  for (int j = 0; j < model.numDynamic(); ++j) {
+    Vector qp = q, qm = q;
+    qp[j] += 1e-6;
+    qm[j] -= 1e-6;
+    EXPECT_NEAR(g[j], (potentialEnergy(model, qp) - potentialEnergy(model, qm)) / 2e-6, 1e-7) << j;
+  }
+}
+
+TEST(Statics, RestPoseIsTheSpecsAndAnEquilibriumFromAnotherStart) {
+  const Model model(paperArmDescription());
+  const Vector rest = model.restState().head(model.numConfiguration());
+  const RestPoseResult same = findRestPose(model, rest);
+  EXPECT_LT((same.configuration - rest).norm(), 1e-9);
+  EXPECT_GT(same.min_stiffness, 0.0);
+  // From another pose (strings put above the hook there): a stable static equilibrium.
+  Vector start = rest;
+  start[0] = 0.3;
+  start[1] = 1.2;
+  placeStringsAboveHooks(model, start);
+  const RestPoseResult found = findRestPose(model, start);
+  ModelData data(model);
+  Vector x = Vector::Zero(model.numState());
+  x.head(model.numConfiguration()) = found.configuration;
+  computeDynamics(model, data, x, Vector::Zero(model.numInput()));
+  EXPECT_LT(data.xdot.lpNorm<Eigen::Infinity>(), 1e-8) << "not at rest: " << data.xdot.transpose();
+  EXPECT_LT(constraintResidual(model, found.configuration).lpNorm<Eigen::Infinity>(), 1e-12);
+  EXPECT_EQ(found.configuration.tail(2), start.tail(2));  // the string variables are held
+  EXPECT_GT(data.tension[0], 0.0);
+  EXPECT_GT(found.min_stiffness, 0.0);
+}
+
+
+TEST(ModelFile, TheArmFromUrdfAndYamlIsThePapersArm) {
+  const Model coded(paperArmDescription());
+  const Model data(loadModelDescription(modelFilePath("paper_arm")));
+  ASSERT_EQ(data.configurationNames(), coded.configurationNames());
+  ASSERT_EQ(data.inputNames(), coded.inputNames());
+  EXPECT_LT((data.restState() - coded.restState()).norm(), 1e-9);
+  ModelData dc(coded), dd(data);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> uniform(-0.3, 0.3);
+  for (int trial = 0; trial < 5; ++trial) {
+    Vector x = coded.restState();
+    for (int i = 0; i < x.size(); ++i) x[i] += uniform(rng);
+    projectOntoConstraints(coded, x);
+    Vector u(2);
+    u << uniform(rng), uniform(rng);
+    computeDynamicsDerivatives(coded, dc, x, u);
+    computeDynamicsDerivatives(data, dd, x, u);
+    EXPECT_LT((dc.xdot - dd.xdot).lpNorm<Eigen::Infinity>(), 1e-11);
+    EXPECT_LT((dc.A - dd.A).lpNorm<Eigen::Infinity>(), 1e-9);
+    EXPECT_LT((dc.B - dd.B).lpNorm<Eigen::Infinity>(), 1e-11);
+    EXPECT_LT((dc.tension - dd.tension).lpNorm<Eigen::Infinity>(), 1e-11);
+  }
+}
+
+TEST(ModelFile, BadFilesNameTheirFault) {
+  auto errorOf = [](const std::string& yaml) {
+    const std::string path = "/tmp/marionette_morph_test.model.yaml";
+    std::ofstream(path) << yaml;
+    try {
+      loadModelDescription(path);
+    } catch (const MorphError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const std::string urdf = std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/urdf/paper_arm.urdf";
+  const std::string string_ok = "strings: [{name: s, hook: {link: hand}, anchor: [string_x, 0.45, 0], length: string_length}]\n";
+  // urdf is relative to the YAML's folder (/tmp).
+  const std::string rel = "name: t\nurdf: ../.." + urdf + "\nkinematic_variables: [string_x, string_length]\n";
+  EXPECT_NE(errorOf("name: t\n").find("missing 'urdf'"), std::string::npos);
+  EXPECT_NE(errorOf(rel + "world_link: nowhere\n" + string_ok).find("world_link 'nowhere' is not a link"), std::string::npos)
+      << errorOf(rel + "world_link: nowhere\n" + string_ok);
+  EXPECT_NE(errorOf(rel + "world_link: model_world\nstrings: [{name: s, hook: {link: wing}, anchor: [string_x, 0.45, 0], length: string_length}]\n").find("wing"),
+            std::string::npos);
+  EXPECT_NE(errorOf(rel + "world_link: model_world\n" + string_ok + "rest: {nominal: {knee: 1}}\n").find("rest.nominal: 'knee'"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -5,14 +5,32 @@
 #include <algorithm>
 #include <cmath>
 
-#include "marionette_morph/core/paper_arm.hpp"
+#include <dirent.h>
+
+#include "marionette_morph/io/model_file.hpp"
 
 namespace marionette_morph {
 
-std::vector<std::string> builtinModelNames() { return {"paper_arm"}; }
+std::vector<std::string> builtinModelNames() {
+  std::vector<std::string> names;
+  const std::string dir = std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config";
+  if (DIR* d = ::opendir(dir.c_str())) {
+    const std::string suffix = ".model.yaml";
+    while (const dirent* e = ::readdir(d)) {
+      const std::string file = e->d_name;
+      if (file.size() > suffix.size() && file.compare(file.size() - suffix.size(), suffix.size(), suffix) == 0)
+        names.push_back(file.substr(0, file.size() - suffix.size()));
+    }
+    ::closedir(d);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
 
 std::shared_ptr<const Model> makeModel(const std::string& name) {
-  if (name == "paper_arm") return std::make_shared<const Model>(paperArmDescription());
+  const std::vector<std::string> names = builtinModelNames();
+  if (std::find(names.begin(), names.end(), name) != names.end())
+    return std::make_shared<const Model>(loadModelDescription(modelFilePath(name)));
   std::string known;
   for (const std::string& n : builtinModelNames()) known += (known.empty() ? "" : ", ") + n;
   throw MorphError("unknown model '" + name + "' (known models: " + known + ")");

@@ -60,21 +60,6 @@ void checkAllSourceJointsUsed(const SourceMapDescription& map, const SourceMotio
   }
 }
 
-void placeStringsAboveHooks(const Model& model, Vector& q) {
-  const int nb = model.numBodies();
-  const std::vector<Vector3> points = drawingPoints(model, q);
-  for (int s = 0; s < model.numStrings(); ++s) {
-    const Vector3& hook = points[nb + 2 * s];
-    Vector3 anchor = model.description().strings[s].anchor_constants;
-    const std::array<int, 3>& idx = model.stringAnchorIndex(s);
-    for (int a = 0; a < 3; ++a)
-      if (idx[a] >= 0) {
-        q[idx[a]] = hook[a];
-        anchor[a] = hook[a];
-      }
-    q[model.stringLengthIndex(s)] = (hook - anchor).norm();
-  }
-}
 
 Matrix mapConfigurations(const Model& model, const SourceMapDescription& map, const SourceMotion& motion) {
   validateSourceMotion(motion);

@@ -161,6 +161,9 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance = 1e
 /// its hook and its anchor. Layout: [bodies..., hook_0, anchor_0, hook_1, ...].
 std::vector<Vector3> drawingPoints(const Model& model, const Vector& q);
 
+/// Sets every string's anchor variables to its hook's coordinates and its length to
+/// the hook-anchor distance, at the dynamic configuration in q (in place).
+void placeStringsAboveHooks(const Model& model, Vector& q);
 /// Finite-difference Jacobians of f (central differences), the test oracle.
 void finiteDifferenceDerivatives(const Model& model, const Vector& x, const Vector& u,
                                  Matrix& A, Matrix& B, double step = 1e-6);

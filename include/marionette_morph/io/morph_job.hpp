@@ -11,9 +11,10 @@
 
 namespace marionette_morph {
 
-/// Names of the built-in models.
+/// Names of the package's models: every config/<name>.model.yaml.
 std::vector<std::string> builtinModelNames();
-/// A built-in model by name; throws MorphError naming the known ones.
+/// A model by name, loaded from config/<name>.model.yaml (and its URDF); throws
+/// MorphError naming the known ones.
 std::shared_ptr<const Model> makeModel(const std::string& name);
 
 struct MorphConfig {

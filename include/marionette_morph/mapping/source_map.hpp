@@ -50,8 +50,5 @@ void checkAllSourceJointsUsed(const SourceMapDescription& map, const SourceMotio
 /// The mapped marionette configuration at each source sample (samples x nq).
 Matrix mapConfigurations(const Model& model, const SourceMapDescription& map, const SourceMotion& motion);
 
-/// Sets every string's anchor variables to its hook's coordinates and its length to
-/// the hook-anchor distance, at the dynamic configuration in q (in place).
-void placeStringsAboveHooks(const Model& model, Vector& q);
 
 }  // namespace marionette_morph

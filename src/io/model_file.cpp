@@ -1,0 +1,143 @@
+#include "marionette_morph/io/model_file.hpp"
+
+#include <urdf_parser/urdf_parser.h>
+#include <yaml-cpp/yaml.h>
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <functional>
+
+#include "marionette_morph/core/statics.hpp"
+
+namespace marionette_morph {
+
+namespace {
+std::string directoryOf(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  return slash == std::string::npos ? "." : path.substr(0, slash);
+}
+
+Vector3 vector3(const urdf::Vector3& v) { return Vector3(v.x, v.y, v.z); }
+
+Matrix3 rotation(const urdf::Rotation& r) { return Eigen::Quaterniond(r.w, r.x, r.y, r.z).normalized().toRotationMatrix(); }
+
+Vector3 yamlVector3(const YAML::Node& node, const std::string& where) {
+  if (!node || !node.IsSequence() || node.size() != 3) throw MorphError(where + ": must be [x, y, z]");
+  return Vector3(node[0].as<double>(), node[1].as<double>(), node[2].as<double>());
+}
+
+/// Bodies below `link` in depth-first order (parents first).
+void addBodies(const urdf::ModelInterface& urdf, const urdf::Link& link, int parent,
+               const std::vector<std::string>& kinematic, ModelDescription& d, const std::string& where) {
+  for (const urdf::JointSharedPtr& joint : link.child_joints) {
+    if (std::find(kinematic.begin(), kinematic.end(), joint->name) != kinematic.end()) continue;  // an actuator
+    const urdf::LinkConstSharedPtr child = urdf.getLink(joint->child_link_name);
+    BodyDescription b;
+    b.name = joint->child_link_name;
+    b.parent = parent;
+    switch (joint->type) {
+      case urdf::Joint::REVOLUTE:
+      case urdf::Joint::CONTINUOUS: b.joint_type = JointType::kRevolute; break;
+      case urdf::Joint::PRISMATIC: b.joint_type = JointType::kPrismatic; break;
+      case urdf::Joint::FIXED: b.joint_type = JointType::kFixed; break;
+      default:
+        throw MorphError(where + ": joint '" + joint->name +
+                         "': only revolute, continuous, prismatic and fixed joints are supported (chain them for a floating body)");
+    }
+    if (b.joint_type != JointType::kFixed) {
+      b.variable = joint->name;
+      b.joint_axis = vector3(joint->axis);
+      if (b.joint_axis.norm() < 1e-12) throw MorphError(where + ": joint '" + joint->name + "' has a zero axis");
+      b.joint_axis.normalize();
+      if (joint->dynamics) b.damping = joint->dynamics->damping;
+    }
+    b.joint_origin = vector3(joint->parent_to_joint_origin_transform.position);
+    b.joint_rotation = rotation(joint->parent_to_joint_origin_transform.rotation);
+    if (child->inertial) {
+      const urdf::Inertial& in = *child->inertial;
+      b.mass = in.mass;
+      b.com = vector3(in.origin.position);
+      Matrix3 inertia;
+      inertia << in.ixx, in.ixy, in.ixz, in.ixy, in.iyy, in.iyz, in.ixz, in.iyz, in.izz;
+      const Matrix3 r = rotation(in.origin.rotation);
+      b.inertia = r * inertia * r.transpose();
+      if (!(b.mass >= 0.0)) throw MorphError(where + ": link '" + b.name + "' has a negative mass");
+    }
+    d.bodies.push_back(b);
+    addBodies(urdf, *child, static_cast<int>(d.bodies.size()) - 1, kinematic, d, where);
+  }
+}
+}  // namespace
+
+std::string modelFilePath(const std::string& name) {
+  return std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config/" + name + ".model.yaml";
+}
+
+ModelDescription loadModelDescription(const std::string& yaml_path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(yaml_path);
+  } catch (const YAML::BadFile&) {
+    throw MorphError(yaml_path + ": cannot read the model file");
+  } catch (const YAML::Exception& e) {
+    throw MorphError(yaml_path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  const std::string& where = yaml_path;
+  ModelDescription d;
+  try {
+    for (const char* key : {"name", "urdf", "world_link", "strings", "kinematic_variables"})
+      if (!root[key]) throw MorphError(where + ": missing '" + key + "'");
+    d.name = root["name"].as<std::string>();
+    const std::string urdf_path = directoryOf(yaml_path) + "/" + root["urdf"].as<std::string>();
+    const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDFFile(urdf_path);
+    if (!urdf) throw MorphError(urdf_path + ": not a valid URDF (urdfdom could not parse it)");
+    const std::string world_link = root["world_link"].as<std::string>();
+    const urdf::LinkConstSharedPtr world = urdf->getLink(world_link);
+    if (!world) throw MorphError(where + ": world_link '" + world_link + "' is not a link of " + urdf_path);
+    if (root["gravity"]) d.gravity = yamlVector3(root["gravity"], where + ": gravity");
+    if (root["baumgarte_rate"]) d.baumgarte_rate = root["baumgarte_rate"].as<double>();
+    d.kinematic_variables = root["kinematic_variables"].as<std::vector<std::string>>();
+    addBodies(*urdf, *world, -1, d.kinematic_variables, d, urdf_path);
+    if (d.bodies.empty()) throw MorphError(where + ": no bodies below world_link '" + world_link + "'");
+    for (size_t i = 0; i < root["strings"].size(); ++i) {
+      const YAML::Node s = root["strings"][i];
+      const std::string at = where + ": strings[" + std::to_string(i) + "]";
+      if (!s["name"] || !s["hook"] || !s["anchor"] || !s["length"])
+        throw MorphError(at + ": needs name, hook {link, offset}, anchor [x, y, z] and length");
+      StringDescription st;
+      st.name = s["name"].as<std::string>();
+      st.body = s["hook"]["link"].as<std::string>();
+      if (s["hook"]["offset"]) st.hook_offset = yamlVector3(s["hook"]["offset"], at + ".hook.offset");
+      if (!s["anchor"].IsSequence() || s["anchor"].size() != 3) throw MorphError(at + ".anchor: must be [x, y, z]");
+      for (int a = 0; a < 3; ++a) {
+        const std::string text = s["anchor"][a].as<std::string>();
+        char* end = nullptr;
+        const double value = std::strtod(text.c_str(), &end);
+        if (!text.empty() && *end == '\0') st.anchor_constants[a] = value;
+        else st.anchor_variables[a] = text;
+      }
+      st.length_variable = s["length"].as<std::string>();
+      d.strings.push_back(st);
+    }
+    // The model checks names and topology; then the rest pose.
+    const Model nominal_model(d);
+    Vector q = Vector::Zero(nominal_model.numConfiguration());
+    const YAML::Node rest = root["rest"];
+    if (rest && rest["nominal"])
+      for (const auto& kv : rest["nominal"]) {
+        const std::string name = kv.first.as<std::string>();
+        const int i = nominal_model.configurationIndex(name);
+        if (i < 0 || i >= nominal_model.numDynamic())
+          throw MorphError(where + ": rest.nominal: '" + name + "' is not a dynamic variable of " + d.name);
+        q[i] = kv.second.as<double>();
+      }
+    placeStringsAboveHooks(nominal_model, q);
+    if (rest && rest["equilibrium"] && rest["equilibrium"].as<bool>()) q = findRestPose(nominal_model, q).configuration;
+    d.rest_configuration = q;
+  } catch (const YAML::Exception& e) {
+    throw MorphError(where + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  return d;
+}
+
+}  // namespace marionette_morph
