@@ -265,5 +265,49 @@ TEST(ModelFile, BadFilesNameTheirFault) {
             std::string::npos);
 }
 
+
+TEST(ModelFile, ThePuppetHasTheSpecsVariablesAndHangsInAStableEquilibrium) {
+  const Model puppet(loadModelDescription(modelFilePath("puppet")));
+  EXPECT_EQ(puppet.numDynamic(), 22);
+  EXPECT_EQ(puppet.numKinematic(), 18);
+  EXPECT_EQ(puppet.numState(), 80);
+  EXPECT_EQ(puppet.numInput(), 18);
+  EXPECT_EQ(puppet.numStrings(), 6);
+  const std::vector<std::string> dynamic = {"torso_tx", "torso_ty", "torso_tz", "torso_rz", "torso_ry", "torso_rx",
+                                            "lhip_rz", "lhip_ry", "lhip_rx", "rhip_rz", "rhip_ry", "rhip_rx",
+                                            "lknee_rx", "rknee_rx", "lshoulder_rz", "lshoulder_ry", "lshoulder_rx",
+                                            "rshoulder_rz", "rshoulder_ry", "rshoulder_rx", "lelbow_rx", "relbow_rx"};
+  for (const std::string& name : dynamic) {
+    const int i = puppet.configurationIndex(name);
+    EXPECT_TRUE(i >= 0 && i < puppet.numDynamic()) << name;
+  }
+  for (const std::string& s : puppet.stringNames())
+    for (const char* v : {"_x", "_y", "_length"}) EXPECT_GE(puppet.configurationIndex(s + v), puppet.numDynamic()) << s + v;
+  double mass = 0.0;
+  for (const BodyDescription& b : puppet.description().bodies) mass += b.mass;
+  EXPECT_NEAR(mass, 10 + 0.75 + 2 * (1.5 + 1.5 + 0.5 + 0.5), 1e-12);
+  // At rest: no motion, loops closed, every string pulls and together they carry the weight.
+  ModelData data(puppet);
+  computeDynamics(puppet, data, puppet.restState(), Vector::Zero(puppet.numInput()));
+  EXPECT_LT(data.xdot.lpNorm<Eigen::Infinity>(), 1e-9);
+  EXPECT_LT(constraintResidual(puppet, puppet.restState().head(40)).lpNorm<Eigen::Infinity>(), 1e-12);
+  EXPECT_GT(data.tension.minCoeff(), 0.0) << data.tension.transpose();
+  EXPECT_NEAR(data.tension.sum(), mass * 9.8, 1e-6);  // the strings are vertical there
+  EXPECT_GT(findRestPose(puppet, puppet.restState().head(40)).min_stiffness, 0.0);
+  // Its derivatives against finite differences, away from rest.
+  Vector x = puppet.restState();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> uniform(-0.1, 0.1);
+  for (int i = 0; i < x.size(); ++i) x[i] += uniform(rng);
+  ASSERT_TRUE(projectOntoConstraints(puppet, x));
+  Vector u(puppet.numInput());
+  for (int i = 0; i < u.size(); ++i) u[i] = uniform(rng);
+  computeDynamicsDerivatives(puppet, data, x, u);
+  Matrix A, B;
+  finiteDifferenceDerivatives(puppet, x, u, A, B);
+  EXPECT_LT((data.A - A).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, A.lpNorm<Eigen::Infinity>()));
+  EXPECT_LT((data.B - B).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, B.lpNorm<Eigen::Infinity>()));
+}
+
 }  // namespace
 }  // namespace marionette_morph

@@ -1,6 +1,7 @@
 #include "marionette_morph/ros/morph_server.hpp"
 
 #include <cmath>
+#include <fstream>
 
 #include "marionette_morph/mapping/skeleton.hpp"
 #include "marionette_morph/ros/conversions.hpp"
@@ -29,7 +30,14 @@ MorphServer::MorphServer(const ros::NodeHandle& private_nh) : nh_(private_nh) {
     for (auto& [name, value] : models)
       configs_.emplace(name, parseMorphConfig(name, xmlRpcToYaml(value), nh_.resolveName("models/" + name)));
   } else {
-    for (const std::string& name : builtinModelNames()) configs_.emplace(name, loadMorphConfig(name));
+    for (const std::string& name : builtinModelNames()) {
+      if (!std::ifstream(defaultConfigPath(name)).good()) {
+        ROS_WARN("morph_server: model %s has no morph configuration (%s): not served", name.c_str(),
+                 defaultConfigPath(name).c_str());
+        continue;
+      }
+      configs_.emplace(name, loadMorphConfig(name));
+    }
   }
   if (configs_.empty()) throw MorphError(nh_.resolveName("models") + ": no models configured");
   trajectory_pub_ = nh_.advertise<trajectory_msgs::JointTrajectory>("admissible_trajectory", 1, true);

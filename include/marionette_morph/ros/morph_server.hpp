@@ -9,8 +9,8 @@
 //   topic   source_skeleton        marionette_morph/SkeletonTrajectory (latched)
 // Parameters:
 //   models/<name>   the model's configuration (map, weights, optimizer; the layout of
-//                   config/paper_arm.yaml); absent: every built-in model with its
-//                   default file config/<name>.yaml
+//                   config/paper_arm.yaml); absent: every package model that has a
+//                   morph configuration config/<name>.yaml
 //   max_horizon     longest source motion accepted (s, default 120)
 //   frame_id        frame of the model's world (default "model_world")
 //   strict_joints   reject source joints the map does not use (default true)
