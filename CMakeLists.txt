@@ -49,6 +49,7 @@ add_library(marionette_morph_core STATIC
   src/mapping/skeleton.cpp
   src/io/csv.cpp
   src/io/bvh.cpp
+  src/io/bvh_map.cpp
   src/io/model_file.cpp
   src/io/result_writer.cpp
   src/io/morph_job.cpp
@@ -115,6 +116,8 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(test_cli morph)
   catkin_add_gtest(test_bvh test/test_bvh.cpp)
   target_link_libraries(test_bvh marionette_morph_core gtest_main)
+  catkin_add_gtest(test_bvh_map test/test_bvh_map.cpp)
+  target_link_libraries(test_bvh_map marionette_morph_core gtest_main)
   catkin_add_gtest(test_conversions test/test_conversions.cpp)
   target_link_libraries(test_conversions marionette_morph_ros gtest_main)
 

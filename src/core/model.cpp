@@ -215,6 +215,14 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   return true;
 }
 
+void bodyPoses(const Model& model, const Vector& q, std::vector<Matrix3>& rotations, std::vector<Vector3>& origins) {
+  const Vector zero = Vector::Zero(q.size());
+  detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  rotations = k.rotation;
+  origins = k.origin;
+}
+
 std::vector<Vector3> drawingPoints(const Model& model, const Vector& q) {
   const Vector zero = Vector::Zero(q.size());
   detail::BodyKinematics<double> k;

@@ -161,6 +161,9 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance = 1e
 /// its hook and its anchor. Layout: [bodies..., hook_0, anchor_0, hook_1, ...].
 std::vector<Vector3> drawingPoints(const Model& model, const Vector& q);
 
+/// World rotation and joint-origin position of every body at configuration q.
+void bodyPoses(const Model& model, const Vector& q, std::vector<Matrix3>& rotations, std::vector<Vector3>& origins);
+
 /// Sets every string's anchor variables to its hook's coordinates and its length to
 /// the hook-anchor distance, at the dynamic configuration in q (in place).
 void placeStringsAboveHooks(const Model& model, Vector& q);

@@ -1,0 +1,63 @@
+# The puppet morph (shared/benchmarks/puppet.md): the motion-capture map, the joint map,
+# cost weights and optimizer options. The model itself: config/puppet.model.yaml.
+model: puppet
+
+# Motion capture (BVH) to puppet joint values: see include/marionette_morph/io/bvh_map.hpp.
+# CMU files: y up, the actor faces +z, +x is the actor's left.
+bvh_map:
+  name: cmu_to_puppet
+  axes: {x: -x, y: z, z: y}      # puppet x (right) = -file x, y (forward) = file z, z (up) = file y
+  root:
+    joint: Hips
+    translation: [torso_tx, torso_ty, torso_tz]   # from the first frame, scaled by leg lengths
+    rotation: [torso_rz, torso_ry, torso_rx]
+    leg: [LeftUpLeg, LeftLeg, LeftFoot]            # the actor's hip, knee, ankle
+    marionette_leg_length: 0.8                     # femur + tibia (m)
+  joints:   # frame: the parent (a joint, or a bone [joint, end]); bone: [joint, end]
+    - {targets: [lhip_rz, lhip_ry, lhip_rx], frame: Hips, bone: [LeftUpLeg, LeftLeg]}
+    - {targets: [lknee_rx], frame: [LeftUpLeg, LeftLeg], bone: [LeftLeg, LeftFoot]}
+    - {targets: [lshoulder_rz, lshoulder_ry, lshoulder_rx], frame: Spine1, bone: [LeftArm, LeftForeArm]}
+    - {targets: [lelbow_rx], frame: [LeftArm, LeftForeArm], bone: [LeftForeArm, LeftHand]}
+    - {targets: [rhip_rz, rhip_ry, rhip_rx], frame: Hips, bone: [RightUpLeg, RightLeg]}
+    - {targets: [rknee_rx], frame: [RightUpLeg, RightLeg], bone: [RightLeg, RightFoot]}
+    - {targets: [rshoulder_rz, rshoulder_ry, rshoulder_rx], frame: Spine1, bone: [RightArm, RightForeArm]}
+    - {targets: [relbow_rx], frame: [RightArm, RightForeArm], bone: [RightForeArm, RightHand]}
+
+# The BVH map's values are the puppet's own variables: taken over one to one.
+map:
+  name: puppet_direct
+  joints:
+    - {target: torso_tx, source: torso_tx}
+    - {target: torso_ty, source: torso_ty}
+    - {target: torso_tz, source: torso_tz}
+    - {target: torso_rz, source: torso_rz}
+    - {target: torso_ry, source: torso_ry}
+    - {target: torso_rx, source: torso_rx}
+    - {target: lhip_rz, source: lhip_rz}
+    - {target: lhip_ry, source: lhip_ry}
+    - {target: lhip_rx, source: lhip_rx}
+    - {target: lknee_rx, source: lknee_rx}
+    - {target: lshoulder_rz, source: lshoulder_rz}
+    - {target: lshoulder_ry, source: lshoulder_ry}
+    - {target: lshoulder_rx, source: lshoulder_rx}
+    - {target: lelbow_rx, source: lelbow_rx}
+    - {target: rhip_rz, source: rhip_rz}
+    - {target: rhip_ry, source: rhip_ry}
+    - {target: rhip_rx, source: rhip_rx}
+    - {target: rknee_rx, source: rknee_rx}
+    - {target: rshoulder_rz, source: rshoulder_rz}
+    - {target: rshoulder_ry, source: rshoulder_ry}
+    - {target: rshoulder_rx, source: rshoulder_rx}
+    - {target: relbow_rx, source: relbow_rx}
+
+# Mapped joint variables 100, torso translations 1, string variables 1; velocities 1;
+# inputs 0.1.
+weights:
+  position: {torso_tx: 1, torso_ty: 1, torso_tz: 1, torso_rz: 100, torso_ry: 100, torso_rx: 100, lhip_rz: 100, lhip_ry: 100, lhip_rx: 100, lknee_rx: 100, lshoulder_rz: 100, lshoulder_ry: 100, lshoulder_rx: 100, lelbow_rx: 100, rhip_rz: 100, rhip_ry: 100, rhip_rx: 100, rknee_rx: 100, rshoulder_rz: 100, rshoulder_ry: 100, rshoulder_rx: 100, relbow_rx: 100, upper_torso_string_x: 1, upper_torso_string_y: 1, upper_torso_string_length: 1, lower_torso_string_x: 1, lower_torso_string_y: 1, lower_torso_string_length: 1, left_arm_string_x: 1, left_arm_string_y: 1, left_arm_string_length: 1, right_arm_string_x: 1, right_arm_string_y: 1, right_arm_string_length: 1, left_leg_string_x: 1, left_leg_string_y: 1, left_leg_string_length: 1, right_leg_string_x: 1, right_leg_string_y: 1, right_leg_string_length: 1}
+  velocity: {torso_tx_dot: 1, torso_ty_dot: 1, torso_tz_dot: 1, torso_rz_dot: 1, torso_ry_dot: 1, torso_rx_dot: 1, lhip_rz_dot: 1, lhip_ry_dot: 1, lhip_rx_dot: 1, lknee_rx_dot: 1, lshoulder_rz_dot: 1, lshoulder_ry_dot: 1, lshoulder_rx_dot: 1, lelbow_rx_dot: 1, rhip_rz_dot: 1, rhip_ry_dot: 1, rhip_rx_dot: 1, rknee_rx_dot: 1, rshoulder_rz_dot: 1, rshoulder_ry_dot: 1, rshoulder_rx_dot: 1, relbow_rx_dot: 1, upper_torso_string_x_dot: 1, upper_torso_string_y_dot: 1, upper_torso_string_length_dot: 1, lower_torso_string_x_dot: 1, lower_torso_string_y_dot: 1, lower_torso_string_length_dot: 1, left_arm_string_x_dot: 1, left_arm_string_y_dot: 1, left_arm_string_length_dot: 1, right_arm_string_x_dot: 1, right_arm_string_y_dot: 1, right_arm_string_length_dot: 1, left_leg_string_x_dot: 1, left_leg_string_y_dot: 1, left_leg_string_length_dot: 1, right_leg_string_x_dot: 1, right_leg_string_y_dot: 1, right_leg_string_length_dot: 1}
+  input: {upper_torso_string_x_ddot: 0.1, upper_torso_string_y_ddot: 0.1, upper_torso_string_length_ddot: 0.1, lower_torso_string_x_ddot: 0.1, lower_torso_string_y_ddot: 0.1, lower_torso_string_length_ddot: 0.1, left_arm_string_x_ddot: 0.1, left_arm_string_y_ddot: 0.1, left_arm_string_length_ddot: 0.1, right_arm_string_x_ddot: 0.1, right_arm_string_y_ddot: 0.1, right_arm_string_length_ddot: 0.1, left_leg_string_x_ddot: 0.1, left_leg_string_y_ddot: 0.1, left_leg_string_length_ddot: 0.1, right_leg_string_x_ddot: 0.1, right_leg_string_y_ddot: 0.1, right_leg_string_length_ddot: 0.1}
+  terminal_scale: 1.0
+
+output_rate: 100
+optimizer:
+  max_iterations: 30
