@@ -157,4 +157,29 @@ TEST(Cli, BadOptionsFileNamesTheKey) {
 }
 
 }  // namespace
+TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
+  // A 0.2 s window of the CMU recording, one iteration: the pipeline from BVH to result
+  // on the full puppet (not the benchmark: see benchmark/ for the 10 s morph).
+  TempDir dir;
+  const std::string options = dir.file("options.yaml", "max_iterations: 1\nriccati_integration: {stiff: false}\n");
+  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
+  const CliRun run = morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
+                           "/data/mocap/cmu-01_01.bvh --start 1 --duration 0.2 --options " + options + " --out " + out +
+                           " --report " + report + " --quiet");
+  EXPECT_EQ(run.exit_code, 3) << run.output;  // stopped at the iteration limit
+  const std::string csv = readFile(out);
+  EXPECT_EQ(csv.rfind("time,torso_tx,torso_ty,torso_tz,torso_rz", 0), 0u) << csv.substr(0, 200);
+  EXPECT_NE(csv.find("left_arm_string_length_ddot"), std::string::npos);
+  EXPECT_NE(csv.find("right_leg_string_tension"), std::string::npos);
+  const std::string json = readFile(report);
+  EXPECT_NE(json.find("\"pushing_intervals_s\""), std::string::npos);
+  EXPECT_NE(json.find("\"lknee_rx\""), std::string::npos);  // per-joint RMS tracking error
+  const CliRun bad = morph("--model puppet --source " + dir.file("bad.bvh", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n}\n") +
+                           " --out " + dir.file("bad.csv"));
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("bad.bvh:5: expected a number for the OFFSET of Hips, found '}'"), std::string::npos)
+      << bad.output;
+  EXPECT_FALSE(exists(dir.file("bad.csv")));
+}
+
 }  // namespace marionette_morph

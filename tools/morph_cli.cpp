@@ -19,7 +19,8 @@ using namespace marionette_morph;
 namespace {
 const char* kUsage =
     "usage: morph --model NAME --source FILE.csv [--out result.csv] [--report report.json]\n"
-    "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n";
+    "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n"
+    "             [--start S] [--duration S]   (a window of the source; FILE.bvh: motion capture)\n";
 
 struct Arguments {
   std::map<std::string, std::string> values;
@@ -32,7 +33,8 @@ Arguments parse(int argc, char** argv) {
     const std::string arg = argv[i];
     if (arg == "--quiet") { a.quiet = true; continue; }
     if (arg == "--help" || arg == "-h") { std::cout << kUsage; std::exit(0); }
-    static const char* known[] = {"--model", "--source", "--out", "--report", "--config", "--options", "--plot"};
+    static const char* known[] = {"--model", "--source", "--out", "--report", "--config", "--options", "--plot",
+                                  "--start", "--duration"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
     if (!ok) throw MorphError("unknown argument '" + arg + "'");
@@ -55,7 +57,16 @@ int main(int argc, char** argv) {
     const Arguments args = parse(argc, argv);
     MorphConfig config = loadMorphConfig(get(args, "model"), get(args, "config"));
     if (!get(args, "options").empty()) config.options = loadSolverOptions(get(args, "options"), config.options);
-    const SourceMotion motion = readSourceCsv(get(args, "source"));
+    const std::string config_path = get(args, "config").empty() ? defaultConfigPath(get(args, "model")) : get(args, "config");
+    auto seconds = [&](const std::string& key) {
+      const std::string text = get(args, key);
+      if (text.empty()) return 0.0;
+      char* end = nullptr;
+      const double v = std::strtod(text.c_str(), &end);
+      if (*end != '\0' || !(v >= 0)) throw MorphError("--" + key + ": '" + text + "' is not a time >= 0 (s)");
+      return v;
+    };
+    const SourceMotion motion = readSourceMotion(get(args, "source"), config_path, seconds("start"), seconds("duration"));
     const std::string out = get(args, "out"), report = get(args, "report"), plot = get(args, "plot");
     if (!out.empty()) checkWritable(out);
     if (!report.empty()) checkWritable(report);

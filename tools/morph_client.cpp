@@ -3,7 +3,8 @@
 // writes the result (CSV like scripts/morph, a JSON summary, and a bag of the
 // server's output topics that drives marionette_controller when played back).
 //
-//   morph_client --source FILE.csv|FILE.bag [--topic T] [--model paper_arm] [--map NAME]
+//   morph_client --source FILE.csv|FILE.bvh|FILE.bag [--start S] [--duration S] [--topic T]
+//                [--model paper_arm] [--map NAME]
 //                [--max-iterations N] [--tolerance X] [--action /morph_server/morph]
 //                [--out result.csv] [--report report.json] [--bag result.bag]
 //                [--plot DIR] [--wait-performance] [--timeout S] [--quiet]
@@ -33,7 +34,8 @@ using namespace marionette_morph;
 
 namespace {
 const char* kUsage =
-    "usage: morph_client --source FILE.csv|FILE.bag [--topic T] [--model NAME] [--map NAME]\n"
+    "usage: morph_client --source FILE.csv|FILE.bvh|FILE.bag [--start S] [--duration S] [--topic T]\n"
+    "                    [--model NAME] [--map NAME]\n"
     "                    [--max-iterations N] [--tolerance X] [--action NAME] [--out result.csv]\n"
     "                    [--report report.json] [--bag result.bag] [--plot DIR] [--wait-performance]\n"
     "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n";
@@ -62,7 +64,8 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--wait-performance") { a.wait_performance = true; continue; }
     if (arg == "--help" || arg == "-h") { std::fputs(kUsage, stdout); std::exit(0); }
     static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance",
-                                  "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout"};
+                                  "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout",
+                                  "--start", "--duration"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
     if (!ok) throw MorphError("unknown argument '" + arg + "'\n" + kUsage);
@@ -196,7 +199,11 @@ int main(int argc, char** argv) {
     goal.map = args.get("map");
     if (!args.get("max-iterations").empty()) goal.max_iterations = static_cast<int>(number(args, "max-iterations"));
     if (!args.get("tolerance").empty()) goal.tolerance = number(args, "tolerance");
-    const SourceMotion motion = endsWith(source, ".bag") ? readSourceBag(source, args.get("topic")) : readSourceCsv(source);
+    const double start = args.get("start").empty() ? 0.0 : number(args, "start");
+    const double duration = args.get("duration").empty() ? 0.0 : number(args, "duration");
+    // CSV, or BVH motion capture through the model's bvh_map (config/<model>.yaml).
+    const SourceMotion motion = endsWith(source, ".bag") ? readSourceBag(source, args.get("topic"))
+                                                         : readSourceMotion(source, defaultConfigPath(goal.model), start, duration);
     goal.source = createSourceTrajectoryMsg(motion);
     const double timeout = number(args, "timeout");
 

@@ -7,6 +7,8 @@
 
 #include <dirent.h>
 
+#include "marionette_morph/io/bvh_map.hpp"
+#include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/model_file.hpp"
 
 namespace marionette_morph {
@@ -160,6 +162,35 @@ void MorphConfig::selectMap(const std::string& name) {
   std::string known = map.name;
   for (const SourceMapDescription& m : alternative_maps) known += ", " + m.name;
   throw MorphError("unknown map '" + name + "' for model '" + model->name() + "' (known maps: " + known + ")");
+}
+
+SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start,
+                              double duration) {
+  const bool bvh = path.size() > 4 && (path.compare(path.size() - 4, 4, ".bvh") == 0 || path.compare(path.size() - 4, 4, ".BVH") == 0);
+  if (bvh) {
+    const BvhMotion motion = readBvh(path);
+    const int first = static_cast<int>(std::ceil(start / motion.frame_time - 1e-9));
+    const int last = duration > 0 ? first + static_cast<int>(std::lround(duration / motion.frame_time)) - 1 : -1;
+    if (first >= motion.numFrames()) throw MorphError(path + ": --start " + std::to_string(start) + " s is past the end");
+    return mapBvh(motion, loadBvhMap(config_path), first, std::min(last, motion.numFrames() - 1));
+  }
+  SourceMotion motion = readSourceCsv(path);
+  if (start > 0 || duration > 0) {
+    std::vector<int> keep;
+    for (size_t k = 0; k < motion.times.size(); ++k)
+      if (motion.times[k] >= start - 1e-12 && (duration <= 0 || motion.times[k] <= start + duration + 1e-12))
+        keep.push_back(static_cast<int>(k));
+    Matrix positions(keep.size(), motion.joints.size());
+    std::vector<double> times;
+    for (size_t i = 0; i < keep.size(); ++i) {
+      positions.row(i) = motion.positions.row(keep[i]);
+      times.push_back(motion.times[keep[i]]);
+    }
+    motion.times = times;
+    motion.positions = positions;
+    validateSourceMotion(motion);
+  }
+  return motion;
 }
 
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
