@@ -1,8 +1,10 @@
 // Benchmark (not a test): the paper arm's waving morph, and the same motion repeated
-// to 20, 40 and 80 s; wall time, iterations, cost and time per iteration split into its
-// parts. Also the latency of a cancel request. Run: build/devel/lib/marionette_morph/bench_morph
+// to 20, 40 and 80 s; the puppet from motion capture; wall time, iterations, cost and
+// time per iteration split into its parts. Also the latency of a cancel request.
+// Run: build/devel/lib/marionette_morph/bench_morph [--benchmark_filter=REGEX]
 #include <benchmark/benchmark.h>
 
+#include <cstdlib>
 #include <thread>
 
 #include "marionette_morph/io/csv.hpp"
@@ -57,6 +59,51 @@ void BM_WavingMorph(benchmark::State& state) {
   state.counters["line_search_s_per_it"] = line_search / n;
 }
 BENCHMARK(BM_WavingMorph)->Arg(1)->Arg(2)->Arg(4)->Arg(8)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+
+/// The puppet (80 states, 18 inputs) morphed from a window of the CMU recording: a
+/// window of state.range(0) / 100 s starting 1 s in (BM_PuppetMorph/25 = 0.25 s). The
+/// benchmark problem itself, the first 10 s, is BM_PuppetMorphCmu10s (registered when
+/// MORPH_BENCH_PUPPET_10S=1 is set: it runs long).
+void puppetMorph(benchmark::State& state, double start, double duration) {
+  const MorphConfig config = loadMorphConfig("puppet");
+  const SourceMotion motion = readSourceMotion(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh",
+                                               defaultConfigPath("puppet"), start, duration);
+  const MorphProblem problem = buildMorphProblem(config, motion);
+  const TrajectoryPair initial = constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
+                                                    Vector::Zero(problem.model->numInput()));
+  SolverResult result;
+  for (auto _ : state) {
+    ProntoSolver solver(problem, config.options);
+    result = solver.solve(initial);
+    state.SetIterationTime(result.wall_time_s);
+  }
+  double regulator = 0, direction = 0, line_search = 0;
+  for (const IterationReport& r : result.history) {
+    regulator += r.regulator_s;
+    direction += r.direction_s;
+    line_search += r.line_search_s;
+  }
+  const double n = std::max<size_t>(1, result.history.size());
+  state.counters["horizon_s"] = problem.end_time - problem.start_time;
+  state.counters["iterations"] = result.iterations;
+  state.counters["converged"] = result.converged();
+  state.counters["cost"] = result.cost;
+  state.counters["wall_s"] = result.wall_time_s;
+  state.counters["linearization_riccati_s_per_it"] = regulator / n;   // A, B tables + regulator Riccati
+  state.counters["direction_s_per_it"] = direction / n;               // costate, Newton terms, descent Riccati
+  state.counters["line_search_s_per_it"] = line_search / n;           // projections of the Armijo trials
+}
+
+void BM_PuppetMorph(benchmark::State& state) { puppetMorph(state, 1.0, state.range(0) / 100.0); }
+BENCHMARK(BM_PuppetMorph)->Arg(25)->Arg(50)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+
+void BM_PuppetMorphCmu10s(benchmark::State& state) { puppetMorph(state, 0.0, 10.0); }
+const bool kFullPuppet = [] {
+  if (const char* v = std::getenv("MORPH_BENCH_PUPPET_10S"); v && std::string(v) == "1")
+    benchmark::RegisterBenchmark("BM_PuppetMorphCmu10s", BM_PuppetMorphCmu10s)
+        ->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+  return true;
+}();
 
 /// From setting the cancel flag to solve() returning (the 0.2 s target).
 void BM_CancelLatency(benchmark::State& state) {

@@ -61,3 +61,6 @@ weights:
 output_rate: 100
 optimizer:
   max_iterations: 30
+  # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
+  # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
+  riccati_integration: {stiff: false}

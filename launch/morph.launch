@@ -1,12 +1,15 @@
 <!-- The morph pipeline: action server, controller, robot_state_publisher, and rviz
-     with rviz:=true. Send goals to /morph_server/morph (e.g. with morph_client). -->
+     with rviz:=true. Send goals to /morph_server/morph (e.g. with morph_client).
+     model:=NAME uses urdf/NAME.urdf, config/NAME.yaml and rviz/NAME.rviz. -->
 <launch>
   <arg name="model" default="paper_arm"/>
   <arg name="config" default="$(find marionette_morph)/config/$(arg model).yaml"/>
   <arg name="rviz" default="false"/>
+  <arg name="rviz_config" default="$(find marionette_morph)/rviz/$(arg model).rviz"/>
   <arg name="rate" default="100"/>
   <arg name="loop" default="false"/>
   <arg name="max_horizon" default="120"/>
+  <arg name="source_offset" default="[-0.5, 0.0, 0.0]"/>  <!-- where the source is drawn (m) -->
 
   <param name="robot_description" textfile="$(find marionette_morph)/urdf/$(arg model).urdf"/>
 
@@ -19,6 +22,7 @@
   <node name="marionette_controller" pkg="marionette_morph" type="marionette_controller" output="screen">
     <param name="rate" value="$(arg rate)"/>
     <param name="loop" value="$(arg loop)"/>
+    <rosparam param="source_offset" subst_value="true">$(arg source_offset)</rosparam>
     <remap from="admissible_trajectory" to="/morph_server/admissible_trajectory"/>
     <remap from="string_setpoints" to="/morph_server/string_setpoints"/>
     <remap from="source_skeleton" to="/morph_server/source_skeleton"/>
@@ -30,5 +34,5 @@
   </node>
 
   <node if="$(arg rviz)" name="rviz" pkg="rviz" type="rviz"
-        args="-d $(find marionette_morph)/rviz/marionette.rviz"/>
+        args="-d $(arg rviz_config)"/>
 </launch>

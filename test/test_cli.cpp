@@ -161,7 +161,7 @@ TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
   // A 0.2 s window of the CMU recording, one iteration: the pipeline from BVH to result
   // on the full puppet (not the benchmark: see benchmark/ for the 10 s morph).
   TempDir dir;
-  const std::string options = dir.file("options.yaml", "max_iterations: 1\nriccati_integration: {stiff: false}\n");
+  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
   const std::string out = dir.file("result.csv"), report = dir.file("report.json");
   const CliRun run = morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
                            "/data/mocap/cmu-01_01.bvh --start 1 --duration 0.2 --options " + options + " --out " + out +

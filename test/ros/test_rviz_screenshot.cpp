@@ -55,20 +55,28 @@ TEST(RvizScreenshot, DemoPlaysInRvizAndTheShotIsNotBlank) {
     return state.state == PerformanceState::PLAYING && state.time > 1.5;
   }, 240.0)) << "the demo's performance did not start playing";
   const std::string path = SCREENSHOT_PATH;
-  std::remove(path.c_str());
-  // Taken while it plays: the window root of the display, as a PNG.
-  ASSERT_EQ(std::system(("/usr/bin/import -window root '" + path + "'").c_str()), 0) << "import failed";
-  const std::string stats = run("/usr/bin/identify -format '%m %w %h %k %[fx:standard_deviation]' '" + path + "'");
+  // Taken while it plays: the window root of the display, as a PNG. rviz's first frames
+  // under software rendering can come late: shoot until the picture is not blank (or
+  // 60 s have passed), then judge the last shot.
   char format[16] = {0};
   int width = 0, height = 0, colors = 0;
   double deviation = 0.0;
-  ASSERT_EQ(std::sscanf(stats.c_str(), "%15s %d %d %d %lf", format, &width, &height, &colors, &deviation), 5) << stats;
+  std::string stats;
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(60.0);
+  int shots = 0;
+  do {
+    if (shots++ > 0) waitFor([] { return false; }, 1.0);  // one second between shots
+    std::remove(path.c_str());
+    ASSERT_EQ(std::system(("/usr/bin/import -window root '" + path + "'").c_str()), 0) << "import failed";
+    stats = run("/usr/bin/identify -format '%m %w %h %k %[fx:standard_deviation]' '" + path + "'");
+    ASSERT_EQ(std::sscanf(stats.c_str(), "%15s %d %d %d %lf", format, &width, &height, &colors, &deviation), 5) << stats;
+  } while ((colors <= 50 || deviation <= 0.02) && ros::WallTime::now() < deadline);
   EXPECT_STREQ(format, "PNG");
   EXPECT_GE(width, 640);
   EXPECT_GE(height, 480);
   EXPECT_GT(colors, 50) << "too few colours for rviz with a model: " << stats;
   EXPECT_GT(deviation, 0.02) << "the shot is (nearly) one colour: " << stats;
-  std::printf("screenshot: %s (%s)\n", path.c_str(), stats.c_str());
+  std::printf("screenshot: %s (%s) after %d shot(s)\n", path.c_str(), stats.c_str(), shots);
 }
 
 int main(int argc, char** argv) {
