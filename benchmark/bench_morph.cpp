@@ -30,44 +30,9 @@ SourceMotion repeated(int times) {
   return m;
 }
 
-void BM_WavingMorph(benchmark::State& state) {
-  const MorphConfig config = loadMorphConfig("paper_arm");
-  const SourceMotion motion = repeated(static_cast<int>(state.range(0)));
-  const MorphProblem problem = buildMorphProblem(config, motion);
-  const TrajectoryPair initial =
-      constantTrajectory(problem.start_time, problem.end_time, problem.initial_state, Vector::Zero(2));
-  SolverResult result;
-  for (auto _ : state) {
-    ProntoSolver solver(problem, config.options);
-    result = solver.solve(initial);
-    state.SetIterationTime(result.wall_time_s);
-  }
-  double regulator = 0, direction = 0, line_search = 0;
-  for (const IterationReport& r : result.history) {
-    regulator += r.regulator_s;
-    direction += r.direction_s;
-    line_search += r.line_search_s;
-  }
-  const double n = std::max<size_t>(1, result.history.size());
-  state.counters["horizon_s"] = problem.end_time - problem.start_time;
-  state.counters["iterations"] = result.iterations;
-  state.counters["converged"] = result.converged();
-  state.counters["cost"] = result.cost;
-  state.counters["wall_s"] = result.wall_time_s;
-  state.counters["regulator_s_per_it"] = regulator / n;
-  state.counters["direction_s_per_it"] = direction / n;
-  state.counters["line_search_s_per_it"] = line_search / n;
-}
-BENCHMARK(BM_WavingMorph)->Arg(1)->Arg(2)->Arg(4)->Arg(8)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
-
-/// The puppet (80 states, 18 inputs) morphed from a window of the CMU recording: a
-/// window of state.range(0) / 100 s starting 1 s in (BM_PuppetMorph/25 = 0.25 s). The
-/// benchmark problem itself, the first 10 s, is BM_PuppetMorphCmu10s (registered when
-/// MORPH_BENCH_PUPPET_10S=1 is set: it runs long).
-void puppetMorph(benchmark::State& state, double start, double duration) {
-  const MorphConfig config = loadMorphConfig("puppet");
-  const SourceMotion motion = readSourceMotion(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh",
-                                               defaultConfigPath("puppet"), start, duration);
+/// Solves the morph of `motion` once per benchmark iteration (the optimizer's own wall
+/// time) and reports iterations, cost and the time per iteration split into its parts.
+void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMotion& motion) {
   const MorphProblem problem = buildMorphProblem(config, motion);
   const TrajectoryPair initial = constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
                                                     Vector::Zero(problem.model->numInput()));
@@ -89,9 +54,24 @@ void puppetMorph(benchmark::State& state, double start, double duration) {
   state.counters["converged"] = result.converged();
   state.counters["cost"] = result.cost;
   state.counters["wall_s"] = result.wall_time_s;
-  state.counters["linearization_riccati_s_per_it"] = regulator / n;   // A, B tables + regulator Riccati
-  state.counters["direction_s_per_it"] = direction / n;               // costate, Newton terms, descent Riccati
-  state.counters["line_search_s_per_it"] = line_search / n;           // projections of the Armijo trials
+  state.counters["regulator_s_per_it"] = regulator / n;      // linearization tables + regulator Riccati
+  state.counters["direction_s_per_it"] = direction / n;      // costate, Newton terms, descent Riccati
+  state.counters["line_search_s_per_it"] = line_search / n;  // projections of the Armijo trials
+}
+
+void BM_WavingMorph(benchmark::State& state) {
+  runMorph(state, loadMorphConfig("paper_arm"), repeated(static_cast<int>(state.range(0))));
+}
+BENCHMARK(BM_WavingMorph)->Arg(1)->Arg(2)->Arg(4)->Arg(8)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+
+/// The puppet (80 states, 18 inputs) morphed from a window of the CMU recording: a
+/// window of state.range(0) / 100 s starting 1 s in (BM_PuppetMorph/25 = 0.25 s). The
+/// benchmark problem itself, the first 10 s, is BM_PuppetMorphCmu10s (registered when
+/// MORPH_BENCH_PUPPET_10S=1 is set: it runs long).
+void puppetMorph(benchmark::State& state, double start, double duration) {
+  runMorph(state, loadMorphConfig("puppet"),
+           readSourceMotion(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh",
+                            defaultConfigPath("puppet"), start, duration));
 }
 
 void BM_PuppetMorph(benchmark::State& state) { puppetMorph(state, 1.0, state.range(0) / 100.0); }
