@@ -120,5 +120,25 @@ TEST(Config, WeightsFollowTheSpecAndBadConfigsNameTheKey) {
   }
 }
 
+
+TEST(Report, WhereTheMarionetteCouldNotFollowIsReported) {
+  // The arm hanging still against the waving motion: off track while the shoulder is
+  // raised (the source is at rest before 0.5 s and after 9.5 s), never outside.
+  testing::WavingMorph w;
+  const SampledResult s = sampleResult(w.problem, w.initial, 0.1);
+  ASSERT_EQ(s.off_track_intervals.size(), 2u);
+  const auto& shoulder = s.off_track_intervals[0];
+  ASSERT_EQ(shoulder.size(), 1u);
+  EXPECT_GT(shoulder[0].first, 0.5);
+  EXPECT_LT(shoulder[0].second, 9.5);
+  EXPECT_NEAR(s.max_position_error[0], 1.1, 1e-6);  // the source's full shoulder amplitude
+  for (const auto& [a, b] : shoulder)
+    for (size_t k = 0; k < s.times.size(); ++k) {
+      const double error = std::abs(s.states(k, 0) - s.desired_states(k, 0));
+      const bool inside = s.times[k] >= a - 1e-12 && s.times[k] <= b + 1e-12;
+      EXPECT_EQ(inside, error > 0.1) << "t = " << s.times[k];
+    }
+}
+
 }  // namespace
 }  // namespace marionette_morph

@@ -208,7 +208,15 @@ MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& mo
   return problem;
 }
 
-SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory) {
+namespace {
+/// Adds sample k (time t) to the last interval if it continues it, else starts one.
+void markSample(std::vector<std::pair<double, double>>& intervals, const std::vector<double>& grid, int k) {
+  if (!intervals.empty() && k > 0 && intervals.back().second == grid[k - 1]) intervals.back().second = grid[k];
+  else intervals.emplace_back(grid[k], grid[k]);
+}
+}  // namespace
+
+SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory, double off_track_threshold) {
   const Model& model = *problem.model;
   const int n = static_cast<int>(problem.grid.size()), nx = model.numState(), nu = model.numInput(),
             nq = model.numConfiguration(), ns = model.numStrings();
@@ -222,6 +230,9 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
   s.desired_states.resize(n, nx);
   s.desired_inputs.resize(n, nu);
   s.pushing_intervals.resize(ns);
+  s.off_track_threshold = off_track_threshold;
+  s.off_track_intervals.resize(model.numDynamic());
+  s.max_position_error = Vector::Zero(nq);
   ModelData data(model);
   Vector x(nx), u(nu), xd(nx), ud(nu), qdd(nq);
   Vector squared = Vector::Zero(nq);
@@ -239,14 +250,14 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
     s.accelerations.row(k) = data.xdot.tail(nq).transpose();
     s.desired_states.row(k) = xd.transpose();
     s.desired_inputs.row(k) = ud.transpose();
-    squared += (x.head(nq) - xd.head(nq)).cwiseAbs2();
+    const Vector error = (x.head(nq) - xd.head(nq)).cwiseAbs();
+    squared += error.cwiseAbs2();
+    s.max_position_error = s.max_position_error.cwiseMax(error);
+    for (int i = 0; i < model.numDynamic(); ++i)
+      if (error[i] > off_track_threshold) markSample(s.off_track_intervals[i], problem.grid, k);
     if (ns > 0) s.max_loop_residual = std::max(s.max_loop_residual, constraintResidual(model, x.head(nq)).lpNorm<Eigen::Infinity>());
-    for (int j = 0; j < ns; ++j) {
-      if (data.tension[j] >= 0.0) continue;
-      auto& intervals = s.pushing_intervals[j];
-      if (!intervals.empty() && k > 0 && intervals.back().second == problem.grid[k - 1]) intervals.back().second = t;
-      else intervals.emplace_back(t, t);
-    }
+    for (int j = 0; j < ns; ++j)
+      if (data.tension[j] < 0.0) markSample(s.pushing_intervals[j], problem.grid, k);
   }
   s.rms_position_error = (squared / n).cwiseSqrt();
   return s;

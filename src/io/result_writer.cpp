@@ -111,6 +111,20 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
   j << "  \"rms_tracking_error\": {";
   for (int i = 0; i < model.numConfiguration(); ++i)
     j << (i ? ", " : "") << quoted(model.configurationNames()[i]) << ": " << number(s.rms_position_error[i]);
+  j << "},\n  \"max_tracking_error\": {";
+  for (int i = 0; i < model.numConfiguration(); ++i)
+    j << (i ? ", " : "") << quoted(model.configurationNames()[i]) << ": " << number(s.max_position_error[i]);
+  j << "},\n  \"off_track_threshold\": " << number(s.off_track_threshold) << ",\n  \"off_track_intervals_s\": {";
+  bool first = true;
+  for (size_t i = 0; i < s.off_track_intervals.size(); ++i) {
+    if (s.off_track_intervals[i].empty()) continue;
+    j << (first ? "" : ", ") << quoted(model.configurationNames()[i]) << ": [";
+    for (size_t k = 0; k < s.off_track_intervals[i].size(); ++k)
+      j << (k ? ", " : "") << "[" << number(s.off_track_intervals[i][k].first) << ", "
+        << number(s.off_track_intervals[i][k].second) << "]";
+    j << "]";
+    first = false;
+  }
   j << "},\n  \"strings\": [";
   for (int k = 0; k < model.numStrings(); ++k) {
     j << (k ? "," : "") << "\n    {\"name\": " << quoted(model.stringNames()[k])

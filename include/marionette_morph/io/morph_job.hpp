@@ -58,10 +58,16 @@ struct SampledResult {
   Matrix desired_states, desired_inputs;     ///< samples x (nx | nu)
   Matrix desired_accelerations;              ///< samples x nq: q_d''
   Vector rms_position_error;                 ///< per configuration variable, over the samples
+  Vector max_position_error;                 ///< per configuration variable, max |q - q_d|
+  /// Where the marionette could not follow: per dynamic variable, the sample intervals
+  /// [first, last] (s) where |q - q_d| exceeds off_track_threshold (rad or m).
+  double off_track_threshold = 0.1;
+  std::vector<std::vector<std::pair<double, double>>> off_track_intervals;
   double max_loop_residual = 0.0;            ///< max |phi| over samples (m)
   /// Sample intervals [first, last] (seconds) where a string would have to push.
   std::vector<std::vector<std::pair<double, double>>> pushing_intervals;  // per string
 };
-SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory);
+SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory,
+                           double off_track_threshold = 0.1);
 
 }  // namespace marionette_morph
