@@ -292,7 +292,8 @@ int main(int argc, char** argv) {
       for (;;) {
         if (interrupted) return 1;
         if (ros::WallTime::now() > deadline) throw std::runtime_error("the performance did not finish within --timeout");
-        if (have_state && last_state.state == PerformanceState::FINISHED && last_state.completed > completed_before &&
+        // One full pass played (finished, or a lap when the controller loops).
+        if (have_state && last_state.completed > completed_before &&
             std::abs(last_state.duration - result->trajectory.points.back().time_from_start.toSec()) < 1e-6)
           break;
         ros::WallDuration(0.02).sleep();

@@ -2,7 +2,9 @@
 // predicate with a timeout (never a fixed sleep), and child processes.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <ros/ros.h>
+#include <tf2_ros/transform_listener.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -79,6 +81,22 @@ class ChildProcess {
   pid_t pid_ = -1;
   int status_ = -1;
 };
+
+/// main() of a rostest: gtest and ROS set up, a spinner, and (when `tf` is given) a tf
+/// buffer with its listener that *tf points to while the tests run.
+inline int runRosTests(int argc, char** argv, const std::string& node_name, tf2_ros::Buffer** tf = nullptr) {
+  ::testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, node_name);
+  ros::NodeHandle nh;
+  ros::AsyncSpinner spinner(2);
+  spinner.start();
+  tf2_ros::Buffer buffer;
+  tf2_ros::TransformListener listener(buffer);
+  if (tf) *tf = &buffer;
+  const int status = RUN_ALL_TESTS();
+  ros::shutdown();
+  return status;
+}
 
 }  // namespace rostest_helpers
 }  // namespace marionette_morph

@@ -120,13 +120,4 @@ TEST(BagPlayback, RecordedServerOutputDrivesTheControllerWithNoServerRunning) {
   std::remove(bag_path.c_str());
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "test_bag_playback");
-  ros::NodeHandle nh;
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  const int status = RUN_ALL_TESTS();
-  ros::shutdown();
-  return status;
-}
+int main(int argc, char** argv) { return runRosTests(argc, argv, "test_bag_playback"); }

@@ -83,9 +83,4 @@ TEST(MorphClient, BadSourcesAndRejectedGoalsExitWithTwoAndWriteNothing) {
   std::remove(empty_bag.c_str());
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "test_client");
-  ros::NodeHandle nh;
-  return RUN_ALL_TESTS();
-}
+int main(int argc, char** argv) { return runRosTests(argc, argv, "test_client"); }

@@ -306,16 +306,4 @@ TEST_F(MorphServerTest, IterationLimitIsAbortedButCarriesTheBestAdmissibleTrajec
   EXPECT_NEAR(result->desired.points[200].positions[0], 0.5 * source.source.points[200].positions[0], 1e-9);
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "test_morph_action");
-  ros::NodeHandle nh;
-  ros::AsyncSpinner spinner(2);
-  spinner.start();
-  tf2_ros::Buffer buffer;
-  tf2_ros::TransformListener listener(buffer);
-  tf_buffer = &buffer;
-  const int status = RUN_ALL_TESTS();
-  ros::shutdown();
-  return status;
-}
+int main(int argc, char** argv) { return runRosTests(argc, argv, "test_morph_action", &tf_buffer); }

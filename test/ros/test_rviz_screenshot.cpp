@@ -79,13 +79,4 @@ TEST(RvizScreenshot, DemoPlaysInRvizAndTheShotIsNotBlank) {
   std::printf("screenshot: %s (%s) after %d shot(s)\n", path.c_str(), stats.c_str(), shots);
 }
 
-int main(int argc, char** argv) {
-  ::testing::InitGoogleTest(&argc, argv);
-  ros::init(argc, argv, "test_rviz_screenshot");
-  ros::NodeHandle nh;
-  ros::AsyncSpinner spinner(1);
-  spinner.start();
-  const int status = RUN_ALL_TESTS();
-  ros::shutdown();
-  return status;
-}
+int main(int argc, char** argv) { return runRosTests(argc, argv, "test_rviz_screenshot"); }

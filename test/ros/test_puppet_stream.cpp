@@ -1,0 +1,71 @@
+// rostest (test/puppet_stream.test): morph.launch model:=puppet: a motion-capture goal
+// (a short window of the CMU recording, mapped by the puppet's bvh_map) is morphed by
+// the server and streamed by the controller: joint_states of all 40 variables, tf of
+// the bodies (from urdf/puppet.urdf) and of the six control points, six strings drawn.
+#include <actionlib/client/simple_action_client.h>
+#include <gtest/gtest.h>
+#include <tf2_ros/transform_listener.h>
+#include <visualization_msgs/MarkerArray.h>
+
+#include <mutex>
+
+#include "ros_test_helpers.hpp"
+
+using namespace marionette_morph;
+using namespace marionette_morph::rostest_helpers;
+
+namespace {
+tf2_ros::Buffer* tf_buffer = nullptr;
+}
+
+TEST(PuppetStream, MotionCaptureGoalIsMorphedAndStreamed) {
+  actionlib::SimpleActionClient<marionette_morph::MorphAction> client("/morph_server/morph", true);
+  ASSERT_TRUE(client.waitForServer(ros::Duration(30.0)));
+  const std::string dir = MARIONETTE_MORPH_SOURCE_DIR;
+  MorphGoal goal;
+  goal.model = "puppet";
+  goal.source = createSourceTrajectoryMsg(
+      readSourceMotion(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25));
+  goal.tolerance = 1e-3;  // a loose stop: this test is about the pipeline, not the optimum
+  client.sendGoal(goal);
+  ASSERT_TRUE(waitFor([&] { return client.getState().isDone(); }, 240.0));
+  ASSERT_EQ(client.getState(), actionlib::SimpleClientGoalState::SUCCEEDED) << client.getState().getText();
+  const MorphResultConstPtr result = client.getResult();
+  EXPECT_EQ(result->trajectory.joint_names.size(), 40u);
+  EXPECT_LT(result->max_loop_residual, 1e-9);
+
+  ros::NodeHandle nh;
+  std::mutex mutex;
+  sensor_msgs::JointState joints;
+  visualization_msgs::MarkerArray markers;
+  auto s1 = nh.subscribe<sensor_msgs::JointState>("/joint_states", 10, [&](const sensor_msgs::JointStateConstPtr& m) {
+    std::lock_guard<std::mutex> lock(mutex);
+    joints = *m;
+  });
+  auto s2 = nh.subscribe<visualization_msgs::MarkerArray>("/marionette_controller/markers", 10,
+                                                          [&](const visualization_msgs::MarkerArrayConstPtr& m) {
+                                                            std::lock_guard<std::mutex> lock(mutex);
+                                                            markers = *m;
+                                                          });
+  ASSERT_TRUE(waitFor([&] {
+    std::lock_guard<std::mutex> lock(mutex);
+    return joints.name.size() == 40 && !markers.markers.empty();
+  }, 20.0)) << "the controller does not stream the puppet";
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    EXPECT_EQ(joints.name, result->trajectory.joint_names);
+    ASSERT_EQ(markers.markers[0].ns, "strings");
+    EXPECT_EQ(markers.markers[0].points.size(), 12u);  // six strings, two ends each
+    bool source = false;
+    for (const auto& m : markers.markers) source |= m.ns == "source" && !m.points.empty();
+    EXPECT_TRUE(source) << "no source skeleton beside the puppet";
+  }
+  for (const char* frame : {"pelvis", "head", "left_radius", "right_tibia", "left_arm_string_control_point",
+                            "right_leg_string_control_point"})
+    EXPECT_TRUE(tf_buffer->canTransform("world", frame, ros::Time(0), ros::Duration(10.0))) << frame;
+  // The strings' control points are in the plane z = 2 m.
+  const auto cp = tf_buffer->lookupTransform("world", "upper_torso_string_control_point", ros::Time(0));
+  EXPECT_NEAR(cp.transform.translation.z, 2.0, 1e-12);
+}
+
+int main(int argc, char** argv) { return runRosTests(argc, argv, "test_puppet_stream", &tf_buffer); }
