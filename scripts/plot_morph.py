@@ -36,6 +36,15 @@ def plot_joints_inputs(out, result, desired, report):
     _, des = desired
     t = numeric(res["time"])
     names = [h for h in header[1:] if not h.endswith("_dot") and not h.endswith("_tension")]
+    if len(names) > 10:
+        # A big marionette: a few joints and inputs, those the source moves most.
+        def spread(name):
+            values = numeric(des[name]) if name in des else numeric(res[name])
+            return max(values) - min(values)
+        inputs = [n for n in names if n.endswith("_ddot")]
+        kinematic = {n[: -len("_ddot")] for n in inputs}
+        joints = [n for n in names if n not in kinematic and n not in inputs]
+        names = sorted(joints, key=spread, reverse=True)[:5] + sorted(inputs, key=spread, reverse=True)[:3]
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.8 * len(names)), sharex=True)
     for ax, name in zip(axes, names):
         ax.plot(t, numeric(res[name]), label="admissible")
@@ -85,6 +94,13 @@ def plot_frames(out, drawing, count=6):
         vals = [seg[axis + e] for segs in frames.values() for seg in segs for e in (0, 3)]
         spread.append(max(vals) - min(vals))
     ax0, ax1 = sorted(sorted(range(3), key=lambda a: -spread[a])[:2])
+    # A body moving in 3D (z up: the puppet) is drawn from the front with the source
+    # beside it; a planar one (the arm) against the source pose on top of it.
+    beside = (ax0, ax1) == (0, 2) and spread[1] > 0.05
+    shift = (spread[0] + 0.3) if beside else 0.0
+    if beside:
+        frames = {key: [s if which == "result" else [s[0] + shift, s[1], s[2], s[3] + shift, s[4], s[5]] for s in segs]
+                  for key, segs in frames.items() for which in [key[1]]}
     all_a = [seg[ax0 + e] for segs in frames.values() for seg in segs for e in (0, 3)]
     all_b = [seg[ax1 + e] for segs in frames.values() for seg in segs for e in (0, 3)]
     unique_times = sorted(set(times))
@@ -102,7 +118,8 @@ def plot_frames(out, drawing, count=6):
         ax.set_aspect("equal")
         ax.set_title("t = %.2f s" % t, fontsize=9)
         ax.grid(alpha=0.3)
-    fig.suptitle("marionette (solid) against the source pose (dashed); strings orange", fontsize=10)
+    fig.suptitle("marionette (solid) %s the source pose (dashed); strings orange" %
+                 ("beside" if beside else "against"), fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "frames.png"), dpi=90)
     plt.close(fig)
