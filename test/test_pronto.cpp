@@ -249,5 +249,34 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   EXPECT_LT(r.cost, r.history.back().cost);     // the step accepted before the cancel is kept
 }
 
+
+TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
+  // The elbow jumps by 1 rad at t = 1 s: no marionette follows a step. The result stays
+  // admissible, the cost falls, and the report names the interval around the jump.
+  SourceMotion step;
+  step.origin = "step";
+  step.joints = {"shoulder", "elbow"};
+  for (int k = 0; k <= 200; ++k) step.times.push_back(0.01 * k);
+  step.positions.resize(201, 2);
+  for (int k = 0; k <= 200; ++k) step.positions.row(k) << 0.0, (k < 100 ? 0.5 : 1.5);
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const MorphProblem problem = buildMorphProblem(config, step);
+  SolverOptions options = config.options;
+  options.max_iterations = 25;
+  ProntoSolver solver(problem, options);
+  const SolverResult result = solver.solve(constantTrajectory(problem.start_time, problem.end_time,
+                                                              problem.initial_state, Vector::Zero(2)));
+  ASSERT_FALSE(result.history.empty());
+  for (size_t i = 1; i < result.history.size(); ++i) EXPECT_LE(result.history[i].cost, result.history[i - 1].cost);
+  const SampledResult s = sampleResult(problem, result.trajectory);
+  EXPECT_LT(s.max_loop_residual, 1e-9);
+  const auto& elbow = s.off_track_intervals[1];
+  ASSERT_FALSE(elbow.empty()) << "the jump was followed?";
+  bool covers_jump = false;
+  for (const auto& [a, b] : elbow) covers_jump |= a <= 1.0 + 1e-9 && b >= 1.0 - 1e-9;
+  EXPECT_TRUE(covers_jump) << "the off-track report misses the jump at 1 s";
+  EXPECT_GT(s.max_position_error[1], 0.1);
+}
+
 }  // namespace
 }  // namespace marionette_morph
