@@ -1,6 +1,11 @@
 // The source-to-marionette map and the desired trajectory it gives.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdlib>
+
+#include "marionette_morph/io/model_file.hpp"
+
 #include <cmath>
 #include <fstream>
 
@@ -138,6 +143,24 @@ TEST(Report, WhereTheMarionetteCouldNotFollowIsReported) {
       const bool inside = s.times[k] >= a - 1e-12 && s.times[k] <= b + 1e-12;
       EXPECT_EQ(inside, error > 0.1) << "t = " << s.times[k];
     }
+}
+
+
+TEST(Config, MarionetteMorphDirPointsAtAnotherPackageFolder) {
+  // An installed package (or a user's own folder of models) is found through the
+  // environment variable, else the source tree.
+  const std::string dir = "/tmp/marionette_morph_dir_test";
+  std::system(("rm -rf " + dir + " && mkdir -p " + dir + " && cp -r " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
+               "/config " + std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/urdf " + dir + "/ && mv " + dir +
+               "/config/paper_arm.model.yaml " + dir + "/config/my_arm.model.yaml && sed -i 's/^name: paper_arm/name: my_arm/' " +
+               dir + "/config/my_arm.model.yaml").c_str());
+  ::setenv("MARIONETTE_MORPH_DIR", dir.c_str(), 1);
+  const std::vector<std::string> names = builtinModelNames();
+  ::unsetenv("MARIONETTE_MORPH_DIR");
+  EXPECT_NE(std::find(names.begin(), names.end(), "my_arm"), names.end());
+  EXPECT_EQ(std::find(names.begin(), names.end(), "paper_arm"), names.end());
+  EXPECT_EQ(packageDirectory(), std::string(MARIONETTE_MORPH_SOURCE_DIR));
+  std::system(("rm -rf " + dir).c_str());
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/io/result_writer.hpp"
 
 using namespace marionette_morph;
@@ -97,7 +98,7 @@ int main(int argc, char** argv) {
       writeDesiredCsv(plot + "/desired.csv", model, samples);
       writeDrawingCsv(plot + "/drawing.csv", model, samples);
       writeReportJson(plot + "/report.json", model, motion.origin, result, samples);
-      const std::string command = std::string("/usr/bin/python3 '") + MARIONETTE_MORPH_SOURCE_DIR +
+      const std::string command = std::string("/usr/bin/python3 '") + packageDirectory() +
                                   "/scripts/plot_morph.py' '" + plot + "'";
       if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
     }

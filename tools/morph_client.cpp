@@ -27,6 +27,7 @@
 #include "marionette_morph/MorphAction.h"
 #include "marionette_morph/PerformanceState.h"
 #include "marionette_morph/io/csv.hpp"
+#include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/io/result_writer.hpp"
 #include "marionette_morph/ros/conversions.hpp"
 
@@ -271,7 +272,7 @@ int main(int argc, char** argv) {
           std::lock_guard<std::mutex> lock(feedback_mutex);
           writeSummaryJson(plot + "/report.json", state.toString(), *result, feedback);
         }
-        const std::string command = std::string("/usr/bin/python3 '") + MARIONETTE_MORPH_SOURCE_DIR +
+        const std::string command = std::string("/usr/bin/python3 '") + packageDirectory() +
                                     "/scripts/plot_morph.py' '" + plot + "'";
         if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
         if (!quiet) std::fprintf(stderr, "morph_client: plots in %s\n", plot.c_str());

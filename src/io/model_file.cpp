@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cstdlib>
 #include <functional>
 
 #include "marionette_morph/core/statics.hpp"
@@ -69,9 +70,12 @@ void addBodies(const urdf::ModelInterface& urdf, const urdf::Link& link, int par
 }
 }  // namespace
 
-std::string modelFilePath(const std::string& name) {
-  return std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config/" + name + ".model.yaml";
+std::string packageDirectory() {
+  const char* dir = std::getenv("MARIONETTE_MORPH_DIR");
+  return dir && *dir ? std::string(dir) : std::string(MARIONETTE_MORPH_SOURCE_DIR);
 }
+
+std::string modelFilePath(const std::string& name) { return packageDirectory() + "/config/" + name + ".model.yaml"; }
 
 ModelDescription loadModelDescription(const std::string& yaml_path) {
   YAML::Node root;

@@ -15,7 +15,7 @@ namespace marionette_morph {
 
 std::vector<std::string> builtinModelNames() {
   std::vector<std::string> names;
-  const std::string dir = std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config";
+  const std::string dir = packageDirectory() + "/config";
   if (DIR* d = ::opendir(dir.c_str())) {
     const std::string suffix = ".model.yaml";
     while (const dirent* e = ::readdir(d)) {
@@ -39,7 +39,7 @@ std::shared_ptr<const Model> makeModel(const std::string& name) {
 }
 
 std::string defaultConfigPath(const std::string& model_name) {
-  return std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/config/" + model_name + ".yaml";
+  return packageDirectory() + "/config/" + model_name + ".yaml";
 }
 
 namespace {

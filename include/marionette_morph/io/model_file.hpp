@@ -36,7 +36,12 @@ namespace marionette_morph {
 /// Throws MorphError naming the file and the key, joint or link at fault.
 ModelDescription loadModelDescription(const std::string& yaml_path);
 
-/// The package's model file of a model: config/<name>.model.yaml.
+/// The folder holding the package's config/, urdf/, data/ and scripts/: the
+/// environment variable MARIONETTE_MORPH_DIR if set (e.g. an installed share folder),
+/// else the source tree the package was built from.
+std::string packageDirectory();
+
+/// The package's model file of a model: <package>/config/<name>.model.yaml.
 std::string modelFilePath(const std::string& name);
 
 }  // namespace marionette_morph
