@@ -181,3 +181,22 @@ TEST(BvhMap, TheCmuRecordingMapsToAContinuousFaithfulTrajectory) {
     }
   }
 }
+
+TEST(BvhMap, TheActorsOwnSkeletonIsInThePuppetsAxesAndScale) {
+  const std::string text = std::string(kActor) + frame({}) + frame({}) + frame({}) + frame({}) +
+                           frame({{2, 8.0}, {4, 90.0}});  // frame 4: 8 units forward, turned left
+  const BvhMotion actor = parseBvh(text, "actor.bvh");
+  const Skeleton skeleton = actorSkeleton(actor, leftSideMap());
+  ASSERT_EQ(skeleton.frames.size(), 5u);
+  const int hand = actor.jointIndex("LeftHand"), hips = actor.jointIndex("Hips");
+  EXPECT_EQ(skeleton.point_names[hand], "LeftHand");
+  EXPECT_EQ(skeleton.segments.size(), actor.joints.size() - 1);  // one to each joint from its parent
+  // T-pose: the left hand 5 units to the left and 2.5 up of the hips, on 8-unit legs
+  // against the puppet's 0.8 m: (-0.5, 0, 0.25) m with x to the right, z up.
+  EXPECT_LT((skeleton.frames[0][hips] - Vector3::Zero()).norm(), 1e-12);
+  EXPECT_LT((skeleton.frames[0][hand] - Vector3(-0.5, 0, 0.25)).norm(), 1e-12) << skeleton.frames[0][hand].transpose();
+  // 0.8 m forward and a quarter turn left: the left hand now points backward.
+  EXPECT_LT((skeleton.frames[4][hips] - Vector3(0, 0.8, 0)).norm(), 1e-12);
+  EXPECT_LT((skeleton.frames[4][hand] - Vector3(0, 0.3, 0.25)).norm(), 1e-12) << skeleton.frames[4][hand].transpose();
+  EXPECT_NEAR(skeleton.times[4], 0.4, 1e-12);
+}

@@ -213,3 +213,39 @@ TEST(Performance, HermiteInterpolationIsExactForCubicsAndClampsAtTheEnds) {
   strings.header.stamp = ros::Time(2.0);
   EXPECT_THROW(Performance(traj, strings), MorphError);
 }
+
+TEST(ReadSkeletonMsg, GoodSkeletonsAreReadAndFaultsNamed) {
+  SkeletonTrajectory msg;
+  msg.point_names = {"a", "b"};
+  msg.segments = {0, 1};
+  for (int k = 0; k < 3; ++k) {
+    SkeletonFrame f;
+    f.time_from_start = ros::Duration(0.1 * k);
+    f.points.resize(2);
+    f.points[1].z = -1.0;
+    msg.frames.push_back(f);
+  }
+  const Skeleton s = readSkeletonMsg(msg, "goal.source_skeleton");
+  EXPECT_EQ(s.frames.size(), 3u);
+  EXPECT_DOUBLE_EQ(s.frames[2][1].z(), -1.0);
+  auto errorOf = [](const SkeletonTrajectory& m) {
+    try {
+      readSkeletonMsg(m, "goal.source_skeleton");
+    } catch (const MorphError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  SkeletonTrajectory bad = msg;
+  bad.segments = {0, 2};
+  EXPECT_NE(errorOf(bad).find("goal.source_skeleton.segments[0]: index past the 2 points"), std::string::npos) << errorOf(bad);
+  bad = msg;
+  bad.frames[1].points.pop_back();
+  EXPECT_NE(errorOf(bad).find("goal.source_skeleton.frames[1].points: 1 points for 2 names"), std::string::npos);
+  bad = msg;
+  bad.frames[2].time_from_start = bad.frames[1].time_from_start;
+  EXPECT_NE(errorOf(bad).find("frames[2].time_from_start"), std::string::npos);
+  bad = msg;
+  bad.frames[0].points[0].x = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(errorOf(bad).find("frames[0].points: NaN or Inf"), std::string::npos);
+}

@@ -206,6 +206,9 @@ int main(int argc, char** argv) {
     const SourceMotion motion = endsWith(source, ".bag") ? readSourceBag(source, args.get("topic"))
                                                          : readSourceMotion(source, defaultConfigPath(goal.model), start, duration);
     goal.source = createSourceTrajectoryMsg(motion);
+    if (!endsWith(source, ".bag"))  // a motion-capture actor is drawn beside the marionette
+      goal.source_skeleton = createSkeletonTrajectoryMsg(
+          readSourceSkeleton(source, defaultConfigPath(goal.model), start, duration), ros::Time(), "");
     const double timeout = number(args, "timeout");
 
     const std::string action = args.get("action");

@@ -114,11 +114,53 @@ BvhMapDescription loadBvhMap(const std::string& config_path) {
   return d;
 }
 
-SourceMotion mapBvh(const BvhMotion& motion, const BvhMapDescription& map, int first_frame, int last_frame) {
+namespace {
+void checkWindow(const BvhMotion& motion, int first_frame, int& last_frame) {
   if (last_frame < 0 || last_frame >= motion.numFrames()) last_frame = motion.numFrames() - 1;
   if (first_frame < 0 || first_frame >= last_frame)
     throw MorphError(motion.origin + ": frames " + std::to_string(first_frame) + " to " + std::to_string(last_frame) +
                      " are not a motion (the file has " + std::to_string(motion.numFrames()) + ")");
+}
+
+/// Marionette leg length over the actor's (1 without a leg in the map).
+double translationScale(const BvhMotion& motion, const BvhMapDescription& map) {
+  if (map.leg.size() < 2) return 1.0;
+  double actor_leg = 0.0;
+  for (size_t i = 1; i < map.leg.size(); ++i) actor_leg += motion.joints[requireJoint(motion, map.leg[i], map.name)].offset.norm();
+  if (!(actor_leg > 0)) throw MorphError(motion.origin + ": the actor's leg has zero length");
+  return map.marionette_leg_length / actor_leg;
+}
+
+/// The turn about the vertical that brings the first frame's heading forward.
+Matrix3 initialHeading(const BvhMotion& motion, const BvhMapDescription& map, int root, int first_frame) {
+  if (!map.remove_initial_heading) return Matrix3::Identity();
+  const Matrix3 s0 = map.axes * motion.worldRotations(first_frame)[root] * map.axes.transpose();
+  return Eigen::AngleAxisd(-zyxAngles(s0, nullptr)[0], Vector3::UnitZ()).toRotationMatrix();
+}
+}  // namespace
+
+Skeleton actorSkeleton(const BvhMotion& motion, const BvhMapDescription& map, int first_frame, int last_frame) {
+  checkWindow(motion, first_frame, last_frame);
+  const int root = requireJoint(motion, map.root, map.name);
+  const double scale = translationScale(motion, map);
+  const Matrix3 turn = initialHeading(motion, map, root, first_frame) * map.axes;
+  const Vector3 start = motion.worldPositions(first_frame)[root];
+  Skeleton skeleton;
+  for (size_t j = 0; j < motion.joints.size(); ++j) {
+    skeleton.point_names.push_back(motion.joints[j].name);
+    if (motion.joints[j].parent >= 0) skeleton.segments.emplace_back(motion.joints[j].parent, static_cast<int>(j));
+  }
+  for (int k = first_frame; k <= last_frame; ++k) {
+    skeleton.times.push_back((k - first_frame) * motion.frame_time);
+    std::vector<Vector3> points;
+    for (const Vector3& p : motion.worldPositions(k)) points.push_back(turn * (p - start) * scale);
+    skeleton.frames.push_back(std::move(points));
+  }
+  return skeleton;
+}
+
+SourceMotion mapBvh(const BvhMotion& motion, const BvhMapDescription& map, int first_frame, int last_frame) {
+  checkWindow(motion, first_frame, last_frame);
   const Matrix3& c = map.axes;
   const Vector3 hanging = c.transpose() * Vector3(0, 0, -1);  // the marionette's rest direction, file axes
   const int root = requireJoint(motion, map.root, map.name);
@@ -136,22 +178,12 @@ SourceMotion mapBvh(const BvhMotion& motion, const BvhMapDescription& map, int f
     resolved.push_back({requireJoint(motion, j.frame.joint, map.name), requireJoint(motion, j.bone.joint, map.name),
                         restAlignment(motion, j.frame, hanging, map.name), restAlignment(motion, j.bone, hanging, map.name)});
   }
-  double scale = 1.0;
-  if (!map.root_translation.empty()) {
-    double actor_leg = 0.0;
-    for (size_t i = 1; i < map.leg.size(); ++i) actor_leg += motion.joints[requireJoint(motion, map.leg[i], map.name)].offset.norm();
-    if (!(actor_leg > 0)) throw MorphError(motion.origin + ": the actor's leg has zero length");
-    scale = map.marionette_leg_length / actor_leg;
-  }
+  const double scale = translationScale(motion, map);
   const int n = last_frame - first_frame + 1;
   out.times.resize(n);
   out.positions.resize(n, out.joints.size());
   const Vector3 start = motion.worldPositions(first_frame)[root];
-  Matrix3 heading = Matrix3::Identity();  // turns the first frame's heading to forward
-  if (map.remove_initial_heading) {
-    const Matrix3 s0 = c * motion.worldRotations(first_frame)[root] * c.transpose();
-    heading = Eigen::AngleAxisd(-zyxAngles(s0, nullptr)[0], Vector3::UnitZ()).toRotationMatrix();
-  }
+  const Matrix3 heading = initialHeading(motion, map, root, first_frame);
   Vector previous;
   for (int k = 0; k < n; ++k) {
     const int frame = first_frame + k;

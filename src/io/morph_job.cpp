@@ -164,15 +164,35 @@ void MorphConfig::selectMap(const std::string& name) {
   throw MorphError("unknown map '" + name + "' for model '" + model->name() + "' (known maps: " + known + ")");
 }
 
+namespace {
+bool isBvh(const std::string& path) {
+  return path.size() > 4 && (path.compare(path.size() - 4, 4, ".bvh") == 0 || path.compare(path.size() - 4, 4, ".BVH") == 0);
+}
+
+/// Frames [first, last] of a BVH motion in the window [start, start + duration).
+void bvhWindow(const BvhMotion& motion, double start, double duration, int& first, int& last) {
+  first = static_cast<int>(std::ceil(start / motion.frame_time - 1e-9));
+  last = duration > 0 ? first + static_cast<int>(std::lround(duration / motion.frame_time)) - 1 : -1;
+  if (first >= motion.numFrames()) throw MorphError(motion.origin + ": --start " + std::to_string(start) + " s is past the end");
+  last = std::min(last, motion.numFrames() - 1);
+}
+}  // namespace
+
+Skeleton readSourceSkeleton(const std::string& path, const std::string& config_path, double start, double duration) {
+  if (!isBvh(path)) return Skeleton();
+  const BvhMotion motion = readBvh(path);
+  int first, last;
+  bvhWindow(motion, start, duration, first, last);
+  return actorSkeleton(motion, loadBvhMap(config_path), first, last);
+}
+
 SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start,
                               double duration) {
-  const bool bvh = path.size() > 4 && (path.compare(path.size() - 4, 4, ".bvh") == 0 || path.compare(path.size() - 4, 4, ".BVH") == 0);
-  if (bvh) {
+  if (isBvh(path)) {
     const BvhMotion motion = readBvh(path);
-    const int first = static_cast<int>(std::ceil(start / motion.frame_time - 1e-9));
-    const int last = duration > 0 ? first + static_cast<int>(std::lround(duration / motion.frame_time)) - 1 : -1;
-    if (first >= motion.numFrames()) throw MorphError(path + ": --start " + std::to_string(start) + " s is past the end");
-    return mapBvh(motion, loadBvhMap(config_path), first, std::min(last, motion.numFrames() - 1));
+    int first, last;
+    bvhWindow(motion, start, duration, first, last);
+    return mapBvh(motion, loadBvhMap(config_path), first, last);
   }
   SourceMotion motion = readSourceCsv(path);
   if (start > 0 || duration > 0) {

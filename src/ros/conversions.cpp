@@ -249,6 +249,34 @@ SkeletonTrajectory createSkeletonTrajectoryMsg(const Skeleton& skeleton, const r
   return msg;
 }
 
+Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where) {
+  Skeleton s;
+  s.point_names = msg.point_names;
+  const size_t np = msg.point_names.size();
+  if (msg.segments.size() % 2 != 0) throw MorphError(where + ".segments: needs pairs of point indices");
+  for (size_t i = 0; i < msg.segments.size(); i += 2) {
+    if (msg.segments[i] >= np || msg.segments[i + 1] >= np)
+      throw MorphError(index(where + ".segments", i) + ": index past the " + std::to_string(np) + " points");
+    s.segments.emplace_back(static_cast<int>(msg.segments[i]), static_cast<int>(msg.segments[i + 1]));
+  }
+  for (size_t k = 0; k < msg.frames.size(); ++k) {
+    const SkeletonFrame& f = msg.frames[k];
+    const std::string at = index(where + ".frames", k);
+    if (f.points.size() != np)
+      throw MorphError(at + ".points: " + std::to_string(f.points.size()) + " points for " + std::to_string(np) + " names");
+    const double t = f.time_from_start.toSec();
+    if (k > 0 && !(t > s.times.back())) throw MorphError(at + ".time_from_start: not after the previous frame's");
+    std::vector<Vector3> points;
+    for (const geometry_msgs::Point& p : f.points) {
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) throw MorphError(at + ".points: NaN or Inf");
+      points.emplace_back(p.x, p.y, p.z);
+    }
+    s.times.push_back(t);
+    s.frames.push_back(std::move(points));
+  }
+  return s;
+}
+
 MorphFeedback createFeedbackMsg(const IterationReport& report) {
   MorphFeedback fb;
   fb.iteration = report.iteration;

@@ -71,7 +71,7 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
   if (g.model.empty()) throw MorphError("goal.model: empty (known models: " + known + ")");
   const auto it = configs_.find(g.model);
   if (it == configs_.end()) throw MorphError("goal.model: unknown model '" + g.model + "' (known models: " + known + ")");
-  Job job{goal, it->second, {}, {}};
+  Job job{goal, it->second, {}, {}, {}};
   try {
     job.config.selectMap(g.map);
   } catch (const MorphError& e) {
@@ -92,6 +92,7 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
   validateMap(*job.config.model, job.config.map, job.motion);
   if (strict_joints_) checkAllSourceJointsUsed(job.config.map, job.motion);
   job.problem = buildMorphProblem(job.config, job.motion);
+  job.source_skeleton = readSkeletonMsg(g.source_skeleton, "goal.source_skeleton");
   return job;
 }
 
@@ -199,8 +200,10 @@ void MorphServer::run(Job& job) {
   msg.desired = createDesiredTrajectoryMsg(model, samples, stamp, frame_id_);
   msg.strings = createStringTrajectoryMsg(model, samples, stamp, frame_id_);
   const Matrix desired_configurations = samples.desired_states.leftCols(model.numConfiguration());
-  msg.source_skeleton =
-      createSkeletonTrajectoryMsg(bodySkeleton(model, samples.times, desired_configurations), stamp, frame_id_);
+  msg.source_skeleton = createSkeletonTrajectoryMsg(
+      job.source_skeleton.frames.size() >= 2 ? job.source_skeleton
+                                             : bodySkeleton(model, samples.times, desired_configurations),
+      stamp, frame_id_);
   std::string reason;
   {
     std::lock_guard<std::mutex> lock(mutex_);

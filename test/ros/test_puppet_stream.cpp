@@ -1,7 +1,8 @@
 // rostest (test/puppet_stream.test): morph.launch model:=puppet: a motion-capture goal
 // (a short window of the CMU recording, mapped by the puppet's bvh_map) is morphed by
 // the server and streamed by the controller: joint_states of all 40 variables, tf of
-// the bodies (from urdf/puppet.urdf) and of the six control points, six strings drawn.
+// the bodies (from urdf/puppet.urdf) and of the six control points, six strings and the
+// actor's own skeleton drawn.
 #include <actionlib/client/simple_action_client.h>
 #include <gtest/gtest.h>
 #include <tf2_ros/transform_listener.h>
@@ -27,6 +28,9 @@ TEST(PuppetStream, MotionCaptureGoalIsMorphedAndStreamed) {
   goal.source = createSourceTrajectoryMsg(
       readSourceMotion(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25));
   goal.tolerance = 1e-3;  // a loose stop: this test is about the pipeline, not the optimum
+  // The actor's own skeleton, drawn beside the puppet.
+  const Skeleton actor = readSourceSkeleton(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25);
+  goal.source_skeleton = createSkeletonTrajectoryMsg(actor, ros::Time(), "");
   client.sendGoal(goal);
   ASSERT_TRUE(waitFor([&] { return client.getState().isDone(); }, 240.0));
   ASSERT_EQ(client.getState(), actionlib::SimpleClientGoalState::SUCCEEDED) << client.getState().getText();
@@ -56,9 +60,10 @@ TEST(PuppetStream, MotionCaptureGoalIsMorphedAndStreamed) {
     EXPECT_EQ(joints.name, result->trajectory.joint_names);
     ASSERT_EQ(markers.markers[0].ns, "strings");
     EXPECT_EQ(markers.markers[0].points.size(), 12u);  // six strings, two ends each
-    bool source = false;
-    for (const auto& m : markers.markers) source |= m.ns == "source" && !m.points.empty();
-    EXPECT_TRUE(source) << "no source skeleton beside the puppet";
+    size_t actor_points = 0;
+    for (const auto& m : markers.markers)
+      if (m.ns == "source_joints") actor_points = m.points.size();
+    EXPECT_EQ(actor_points, actor.point_names.size()) << "the actor's skeleton is not drawn beside the puppet";
   }
   for (const char* frame : {"pelvis", "head", "left_radius", "right_tibia", "left_arm_string_control_point",
                             "right_leg_string_control_point"})

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "marionette_morph/io/bvh.hpp"
+#include "marionette_morph/mapping/skeleton.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
 
 namespace marionette_morph {
@@ -59,6 +60,12 @@ struct BvhMapDescription {
 /// Reads the `bvh_map:` section of a morph configuration (see config/puppet.yaml);
 /// errors name the file and key.
 BvhMapDescription loadBvhMap(const std::string& config_path);
+
+/// The actor's own skeleton over frames [first, last] (times from 0), in the
+/// marionette's axes and scale: every joint and end site, a segment to each from its
+/// parent; the root's first position at the origin, the first heading turned forward
+/// (as the map does), lengths scaled by the leg-length ratio.
+Skeleton actorSkeleton(const BvhMotion& motion, const BvhMapDescription& map, int first_frame = 0, int last_frame = -1);
 
 /// The mapped marionette joint values of frames [first, last] (times from 0), as a
 /// SourceMotion over the map's target names. Throws MorphError naming a BVH joint the

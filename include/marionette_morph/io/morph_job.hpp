@@ -6,6 +6,7 @@
 #include <memory>
 #include <string>
 
+#include "marionette_morph/mapping/skeleton.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
 #include "marionette_morph/pronto/solver.hpp"
 
@@ -45,6 +46,11 @@ MorphConfig parseMorphConfig(const std::string& model_name, const std::string& y
 /// end; a duration of 10 s at 120 Hz is 1200 frames) and samples of a CSV file.
 SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start = 0.0,
                               double duration = 0.0);
+
+/// The source's own skeleton over the same window, for drawing beside the marionette:
+/// the actor's (BVH, see actorSkeleton); empty (no frames) for a CSV source.
+Skeleton readSourceSkeleton(const std::string& path, const std::string& config_path, double start = 0.0,
+                            double duration = 0.0);
 
 /// The problem of morphing `motion` (its whole time span) with `config`: desired
 /// trajectory from the map, weights, the rest state as initial state.

@@ -52,6 +52,11 @@ StringTrajectory createStringTrajectoryMsg(const Model& model, const SampledResu
 SkeletonTrajectory createSkeletonTrajectoryMsg(const Skeleton& skeleton, const ros::Time& stamp,
                                                const std::string& frame_id);
 
+/// A skeleton from a message (e.g. a goal's source_skeleton). Throws MorphError naming
+/// the field: odd segment list, an index past the points, a frame whose point count
+/// differs from point_names, times not strictly increasing, NaN or Inf.
+Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where);
+
 MorphFeedback createFeedbackMsg(const IterationReport& report);
 
 /// The optimizer's outcome as an action result (error_code from the status; the

@@ -57,6 +57,7 @@ class MorphServer {
     MorphConfig config;
     SourceMotion motion;
     MorphProblem problem;
+    Skeleton source_skeleton;  ///< the goal's (no frames: draw the marionette at the desired pose)
   };
 
   void onGoal(GoalHandle goal);
