@@ -203,12 +203,13 @@ int main(int argc, char** argv) {
     const double start = args.get("start").empty() ? 0.0 : number(args, "start");
     const double duration = args.get("duration").empty() ? 0.0 : number(args, "duration");
     // CSV, or BVH motion capture through the model's bvh_map (config/<model>.yaml).
-    const SourceMotion motion = endsWith(source, ".bag") ? readSourceBag(source, args.get("topic"))
-                                                         : readSourceMotion(source, defaultConfigPath(goal.model), start, duration);
+    SourceRecording recording;
+    if (endsWith(source, ".bag")) recording.motion = readSourceBag(source, args.get("topic"));
+    else recording = readSource(source, defaultConfigPath(goal.model), start, duration);
+    const SourceMotion& motion = recording.motion;
     goal.source = createSourceTrajectoryMsg(motion);
-    if (!endsWith(source, ".bag"))  // a motion-capture actor is drawn beside the marionette
-      goal.source_skeleton = createSkeletonTrajectoryMsg(
-          readSourceSkeleton(source, defaultConfigPath(goal.model), start, duration), ros::Time(), "");
+    // A motion-capture actor is drawn beside the marionette (no frames: nothing sent).
+    goal.source_skeleton = createSkeletonTrajectoryMsg(recording.skeleton, ros::Time(), "");
     const double timeout = number(args, "timeout");
 
     const std::string action = args.get("action");

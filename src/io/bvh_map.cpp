@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include "../yaml_file.hpp"
 
 namespace marionette_morph {
 
@@ -67,12 +68,7 @@ Vector3 axisFromName(const std::string& name, const std::string& where) {
 }  // namespace
 
 BvhMapDescription loadBvhMap(const std::string& config_path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(config_path);
-  } catch (const YAML::Exception& e) {
-    throw MorphError(config_path + ": cannot read the configuration (" + e.msg + ")");
-  }
+  const YAML::Node root = loadYamlFile(config_path, "the configuration file");
   const std::string where = config_path + ": bvh_map";
   const YAML::Node m = root["bvh_map"];
   if (!m) throw MorphError(where + ": missing (this model has no motion-capture map)");

@@ -9,6 +9,7 @@
 #include <functional>
 
 #include "marionette_morph/core/statics.hpp"
+#include "../yaml_file.hpp"
 
 namespace marionette_morph {
 
@@ -78,14 +79,7 @@ std::string packageDirectory() {
 std::string modelFilePath(const std::string& name) { return packageDirectory() + "/config/" + name + ".model.yaml"; }
 
 ModelDescription loadModelDescription(const std::string& yaml_path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(yaml_path);
-  } catch (const YAML::BadFile&) {
-    throw MorphError(yaml_path + ": cannot read the model file");
-  } catch (const YAML::Exception& e) {
-    throw MorphError(yaml_path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
+  const YAML::Node root = loadYamlFile(yaml_path, "the model file");
   const std::string& where = yaml_path;
   ModelDescription d;
   try {

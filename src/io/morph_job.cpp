@@ -10,6 +10,7 @@
 #include "marionette_morph/io/bvh_map.hpp"
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/model_file.hpp"
+#include "../yaml_file.hpp"
 
 namespace marionette_morph {
 
@@ -131,14 +132,7 @@ MorphConfig configFromYaml(const std::string& model_name, const YAML::Node& root
 MorphConfig loadMorphConfig(const std::string& model_name, const std::string& config_path) {
   makeModel(model_name);  // an unknown model is named before its file is looked for
   const std::string path = config_path.empty() ? defaultConfigPath(model_name) : config_path;
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw MorphError(path + ": cannot read the configuration file");
-  } catch (const YAML::Exception& e) {
-    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
+  const YAML::Node root = loadYamlFile(path, "the configuration file");
   return configFromYaml(model_name, root, path);
 }
 
@@ -178,23 +172,19 @@ void bvhWindow(const BvhMotion& motion, double start, double duration, int& firs
 }
 }  // namespace
 
-Skeleton readSourceSkeleton(const std::string& path, const std::string& config_path, double start, double duration) {
-  if (!isBvh(path)) return Skeleton();
-  const BvhMotion motion = readBvh(path);
-  int first, last;
-  bvhWindow(motion, start, duration, first, last);
-  return actorSkeleton(motion, loadBvhMap(config_path), first, last);
-}
-
-SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start,
-                              double duration) {
+SourceRecording readSource(const std::string& path, const std::string& config_path, double start, double duration) {
+  SourceRecording recording;
   if (isBvh(path)) {
     const BvhMotion motion = readBvh(path);
+    const BvhMapDescription map = loadBvhMap(config_path);
     int first, last;
     bvhWindow(motion, start, duration, first, last);
-    return mapBvh(motion, loadBvhMap(config_path), first, last);
+    recording.motion = mapBvh(motion, map, first, last);
+    recording.skeleton = actorSkeleton(motion, map, first, last);
+    return recording;
   }
-  SourceMotion motion = readSourceCsv(path);
+  SourceMotion& motion = recording.motion;
+  motion = readSourceCsv(path);
   if (start > 0 || duration > 0) {
     std::vector<int> keep;
     for (size_t k = 0; k < motion.times.size(); ++k)
@@ -210,7 +200,12 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
     motion.positions = positions;
     validateSourceMotion(motion);
   }
-  return motion;
+  return recording;
+}
+
+SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start,
+                              double duration) {
+  return readSource(path, config_path, start, duration).motion;
 }
 
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {

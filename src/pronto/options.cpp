@@ -4,6 +4,7 @@
 
 #include <functional>
 #include <map>
+#include "../yaml_file.hpp"
 
 namespace marionette_morph {
 
@@ -73,14 +74,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
 }
 
 SolverOptions loadSolverOptions(const std::string& path, SolverOptions options) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw MorphError(path + ": cannot read the options file");
-  } catch (const YAML::Exception& e) {
-    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
+  const YAML::Node root = loadYamlFile(path, "the options file");
   if (root.IsNull()) return options;
   const YAML::Node node = root["optimizer"] ? root["optimizer"] : root;
   applyOptions(node, options, path);

@@ -25,11 +25,11 @@ TEST(PuppetStream, MotionCaptureGoalIsMorphedAndStreamed) {
   const std::string dir = MARIONETTE_MORPH_SOURCE_DIR;
   MorphGoal goal;
   goal.model = "puppet";
-  goal.source = createSourceTrajectoryMsg(
-      readSourceMotion(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25));
+  const SourceRecording recording = readSource(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25);
+  goal.source = createSourceTrajectoryMsg(recording.motion);
   goal.tolerance = 1e-3;  // a loose stop: this test is about the pipeline, not the optimum
   // The actor's own skeleton, drawn beside the puppet.
-  const Skeleton actor = readSourceSkeleton(dir + "/data/mocap/cmu-01_01.bvh", defaultConfigPath("puppet"), 1.0, 0.25);
+  const Skeleton& actor = recording.skeleton;
   goal.source_skeleton = createSkeletonTrajectoryMsg(actor, ros::Time(), "");
   client.sendGoal(goal);
   ASSERT_TRUE(waitFor([&] { return client.getState().isDone(); }, 240.0));

@@ -40,17 +40,22 @@ MorphConfig loadMorphConfig(const std::string& model_name, const std::string& co
 /// source in error messages.
 MorphConfig parseMorphConfig(const std::string& model_name, const std::string& yaml_text, const std::string& where);
 
-/// A source motion from a file: CSV (time,<joint>...) or BVH motion capture, which goes
-/// through the `bvh_map:` of the configuration at `config_path`. A window [start,
-/// start + duration) in seconds selects frames of a BVH file (duration <= 0: to the
-/// end; a duration of 10 s at 120 Hz is 1200 frames) and samples of a CSV file.
+/// A source read from a file: its motion, and its own skeleton for drawing beside the
+/// marionette (the actor's for BVH, see actorSkeleton; no frames for CSV).
+struct SourceRecording {
+  SourceMotion motion;
+  Skeleton skeleton;
+};
+
+/// Reads a CSV (time,<joint>...) or BVH motion-capture file; BVH goes through the
+/// `bvh_map:` of the configuration at `config_path`. A window [start, start + duration)
+/// in seconds selects frames of a BVH file (duration <= 0: to the end; a duration of
+/// 10 s at 120 Hz is 1200 frames) and samples of a CSV file.
+SourceRecording readSource(const std::string& path, const std::string& config_path, double start = 0.0,
+                           double duration = 0.0);
+/// The motion only (readSource(...).motion).
 SourceMotion readSourceMotion(const std::string& path, const std::string& config_path, double start = 0.0,
                               double duration = 0.0);
-
-/// The source's own skeleton over the same window, for drawing beside the marionette:
-/// the actor's (BVH, see actorSkeleton); empty (no frames) for a CSV source.
-Skeleton readSourceSkeleton(const std::string& path, const std::string& config_path, double start = 0.0,
-                            double duration = 0.0);
 
 /// The problem of morphing `motion` (its whole time span) with `config`: desired
 /// trajectory from the map, weights, the rest state as initial state.

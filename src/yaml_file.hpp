@@ -1,0 +1,24 @@
+// Private helper of the library's YAML readers: a file loaded, its failures as one
+// MorphError that names the file (and the line of a syntax error).
+#pragma once
+
+#include <yaml-cpp/yaml.h>
+
+#include <string>
+
+#include "marionette_morph/core/types.hpp"
+
+namespace marionette_morph {
+
+/// `what` names the file's role in the message ("the model file", ...).
+inline YAML::Node loadYamlFile(const std::string& path, const std::string& what) {
+  try {
+    return YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw MorphError(path + ": cannot read " + what);
+  } catch (const YAML::Exception& e) {
+    throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+}
+
+}  // namespace marionette_morph
