@@ -223,7 +223,10 @@ void MarionetteController::publishSample(const ros::Time& now, double t) {
     }
     auto bones = marker(p.frameId(), now, "source", visualization_msgs::Marker::LINE_LIST, 0.012,
                         color(0.95f, 0.6f, 0.1f));
-    for (uint32_t i : p.skeletonSegments()) bones.points.push_back(points[i]);
+    for (const auto& [from, to] : p.skeletonSegments()) {
+      bones.points.push_back(points[from]);
+      bones.points.push_back(points[to]);
+    }
     auto joints = marker(p.frameId(), now, "source_joints", visualization_msgs::Marker::SPHERE_LIST, 0.025,
                          color(0.95f, 0.6f, 0.1f));
     joints.points = points;

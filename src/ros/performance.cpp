@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "marionette_morph/integration/dense_trajectory.hpp"
+#include "marionette_morph/ros/conversions.hpp"
 
 namespace marionette_morph {
 
@@ -86,19 +87,8 @@ Performance::Performance(const trajectory_msgs::JointTrajectory& trajectory, con
                          strings.points[k].strings[s].name + "', expected '" + string_names_[s] + "'");
   }
   string_points_ = strings.points;
-  if (skeleton && skeleton->header.stamp == trajectory.header.stamp && skeleton->frames.size() >= 2) {
-    const size_t np = skeleton->point_names.size();
-    bool consistent = skeleton->segments.size() % 2 == 0;
-    for (uint32_t i : skeleton->segments) consistent &= i < np;
-    for (const SkeletonFrame& f : skeleton->frames) consistent &= f.points.size() == np;
-    std::vector<double> times;
-    for (const SkeletonFrame& f : skeleton->frames) times.push_back(f.time_from_start.toSec());
-    for (size_t k = 1; k < times.size(); ++k) consistent &= std::isfinite(times[k]) && times[k] > times[k - 1];
-    if (!consistent) throw MorphError("source_skeleton: segments, points or times are inconsistent");
-    skeleton_times_ = times;
-    skeleton_segments_ = skeleton->segments;
-    skeleton_frames_ = skeleton->frames;
-  }
+  if (skeleton && skeleton->header.stamp == trajectory.header.stamp && skeleton->frames.size() >= 2)
+    skeleton_ = readSkeletonMsg(*skeleton, "source_skeleton");
 }
 
 void Performance::sampleJoints(double t, sensor_msgs::JointState& joints) const {
@@ -148,10 +138,17 @@ void Performance::sampleSkeleton(double t, std::vector<geometry_msgs::Point>& po
   if (!hasSkeleton()) return;
   int k;
   double s;
-  locate(skeleton_times_, t, k, s);
-  const auto& a = skeleton_frames_[k].points;
-  const auto& b = skeleton_frames_[k + 1].points;
-  for (size_t i = 0; i < a.size(); ++i) points.push_back(lerp(a[i], b[i], s));
+  locate(skeleton_.times, t, k, s);
+  const std::vector<Vector3>& a = skeleton_.frames[k];
+  const std::vector<Vector3>& b = skeleton_.frames[k + 1];
+  for (size_t i = 0; i < a.size(); ++i) {
+    const Vector3 p = a[i] + s * (b[i] - a[i]);
+    geometry_msgs::Point m;
+    m.x = p.x();
+    m.y = p.y();
+    m.z = p.z();
+    points.push_back(m);
+  }
 }
 
 }  // namespace marionette_morph

@@ -15,6 +15,7 @@
 #include "marionette_morph/SkeletonTrajectory.h"
 #include "marionette_morph/StringTrajectory.h"
 #include "marionette_morph/core/types.hpp"
+#include "marionette_morph/mapping/skeleton.hpp"
 
 namespace marionette_morph {
 
@@ -22,7 +23,8 @@ class Performance {
  public:
   /// Checks that the messages belong together (same stamp and length, consistent
   /// sizes, strictly increasing finite times, finite values); throws MorphError naming
-  /// the field. A skeleton with another stamp or no frames is ignored.
+  /// the field. A skeleton with another stamp or fewer than two frames is ignored; one
+  /// that matches is checked by readSkeletonMsg.
   Performance(const trajectory_msgs::JointTrajectory& trajectory, const StringTrajectory& strings,
               const SkeletonTrajectory* skeleton = nullptr);
 
@@ -30,8 +32,8 @@ class Performance {
   const std::string& frameId() const { return frame_id_; }
   const std::vector<std::string>& jointNames() const { return joint_names_; }
   const std::vector<std::string>& stringNames() const { return string_names_; }
-  bool hasSkeleton() const { return !skeleton_times_.empty(); }
-  const std::vector<uint32_t>& skeletonSegments() const { return skeleton_segments_; }
+  bool hasSkeleton() const { return !skeleton_.times.empty(); }
+  const std::vector<std::pair<int, int>>& skeletonSegments() const { return skeleton_.segments; }
 
   /// t in [0, duration] (clamped): joint positions and velocities into `joints`
   /// (name, position, velocity; header left alone).
@@ -47,9 +49,7 @@ class Performance {
   std::vector<double> times_;               // s from the start, strictly increasing
   Matrix positions_, velocities_;           // samples x joints
   std::vector<StringTrajectoryPoint> string_points_;
-  std::vector<double> skeleton_times_;
-  std::vector<uint32_t> skeleton_segments_;
-  std::vector<SkeletonFrame> skeleton_frames_;
+  Skeleton skeleton_;  // no frames: none
 };
 
 }  // namespace marionette_morph
