@@ -123,25 +123,26 @@ if(CATKIN_ENABLE_TESTING)
 
   # rostests: real roscore, real nodes, real actionlib clients.
   find_package(rostest REQUIRED)
-  add_rostest_gtest(test_morph_action test/morph_action.test test/ros/test_morph_action.cpp)
-  target_link_libraries(test_morph_action marionette_morph_ros)
-  add_dependencies(test_morph_action morph_server marionette_controller)
-  add_rostest_gtest(test_bag_playback test/bag_playback.test test/ros/test_bag_playback.cpp)
-  target_link_libraries(test_bag_playback marionette_morph_ros)
+  # marionette_rostest(NAME LAUNCH SOURCE [NEEDS executables...]): a gtest rostest
+  # linked with the ROS layer, built after the nodes its launch file starts.
+  function(marionette_rostest name launch source)
+    add_rostest_gtest(${name} ${launch} ${source})
+    target_link_libraries(${name} marionette_morph_ros)
+    cmake_parse_arguments(ARG "" "" "NEEDS" ${ARGN})
+    add_dependencies(${name} ${ARG_NEEDS})
+  endfunction()
+  marionette_rostest(test_morph_action test/morph_action.test test/ros/test_morph_action.cpp
+    NEEDS morph_server marionette_controller)
+  marionette_rostest(test_bag_playback test/bag_playback.test test/ros/test_bag_playback.cpp
+    NEEDS morph_server marionette_controller)
   target_compile_definitions(test_bag_playback PRIVATE
     MORPH_SERVER_EXECUTABLE="$<TARGET_FILE:morph_server>"
     MARIONETTE_CONTROLLER_EXECUTABLE="$<TARGET_FILE:marionette_controller>")
-  add_dependencies(test_bag_playback morph_server marionette_controller)
-  add_rostest_gtest(test_client test/client.test test/ros/test_client.cpp)
-  target_link_libraries(test_client marionette_morph_ros)
+  marionette_rostest(test_client test/client.test test/ros/test_client.cpp NEEDS morph_server morph_client)
   target_compile_definitions(test_client PRIVATE MORPH_CLIENT_EXECUTABLE="$<TARGET_FILE:morph_client>")
-  add_dependencies(test_client morph_server morph_client)
-  add_rostest_gtest(test_puppet_stream test/puppet_stream.test test/ros/test_puppet_stream.cpp)
-  target_link_libraries(test_puppet_stream marionette_morph_ros)
-  add_dependencies(test_puppet_stream morph_server marionette_controller)
-  add_rostest_gtest(test_rviz_screenshot test/rviz_screenshot.test test/ros/test_rviz_screenshot.cpp)
-  target_link_libraries(test_rviz_screenshot marionette_morph_ros)
-  target_compile_definitions(test_rviz_screenshot PRIVATE
-    SCREENSHOT_PATH="${PROJECT_BINARY_DIR}/rviz_demo.png")
-  add_dependencies(test_rviz_screenshot morph_server marionette_controller morph_client)
+  marionette_rostest(test_puppet_stream test/puppet_stream.test test/ros/test_puppet_stream.cpp
+    NEEDS morph_server marionette_controller)
+  marionette_rostest(test_rviz_screenshot test/rviz_screenshot.test test/ros/test_rviz_screenshot.cpp
+    NEEDS morph_server marionette_controller morph_client)
+  target_compile_definitions(test_rviz_screenshot PRIVATE SCREENSHOT_PATH="${PROJECT_BINARY_DIR}/rviz_demo.png")
 endif()

@@ -82,6 +82,19 @@ class ChildProcess {
   int status_ = -1;
 };
 
+/// Nodes subscribed to `topic`, from the master's system state.
+inline std::vector<std::string> subscribersOf(const std::string& topic) {
+  XmlRpc::XmlRpcValue request, response, payload;
+  request[0] = ros::this_node::getName();
+  std::vector<std::string> nodes;
+  if (!ros::master::execute("getSystemState", request, response, payload, false)) return nodes;
+  XmlRpc::XmlRpcValue& subscriptions = payload[1];
+  for (int i = 0; i < subscriptions.size(); ++i)
+    if (static_cast<std::string>(subscriptions[i][0]) == topic)
+      for (int j = 0; j < subscriptions[i][1].size(); ++j) nodes.push_back(subscriptions[i][1][j]);
+  return nodes;
+}
+
 /// main() of a rostest: gtest and ROS set up, a spinner, and (when `tf` is given) a tf
 /// buffer with its listener that *tf points to while the tests run.
 inline int runRosTests(int argc, char** argv, const std::string& node_name, tf2_ros::Buffer** tf = nullptr) {

@@ -18,19 +18,6 @@ namespace {
 const std::vector<std::string> kTopics = {"/morph_server/admissible_trajectory", "/morph_server/string_setpoints",
                                           "/morph_server/source_skeleton"};
 
-/// Nodes subscribed to `topic`, from the master's system state.
-std::vector<std::string> subscribersOf(const std::string& topic) {
-  XmlRpc::XmlRpcValue request, response, payload;
-  request[0] = ros::this_node::getName();
-  std::vector<std::string> nodes;
-  if (!ros::master::execute("getSystemState", request, response, payload, false)) return nodes;
-  XmlRpc::XmlRpcValue& subscriptions = payload[1];
-  for (int i = 0; i < subscriptions.size(); ++i)
-    if (static_cast<std::string>(subscriptions[i][0]) == topic)
-      for (int j = 0; j < subscriptions[i][1].size(); ++j) nodes.push_back(subscriptions[i][1][j]);
-  return nodes;
-}
-
 bool nodeAlive(const std::string& name) {
   std::vector<std::string> nodes;
   ros::master::getNodes(nodes);

@@ -14,17 +14,6 @@ using namespace marionette_morph;
 using namespace marionette_morph::rostest_helpers;
 
 namespace {
-std::vector<std::string> subscribersOf(const std::string& topic) {
-  XmlRpc::XmlRpcValue request, response, payload;
-  request[0] = ros::this_node::getName();
-  std::vector<std::string> nodes;
-  if (!ros::master::execute("getSystemState", request, response, payload, false)) return nodes;
-  for (int i = 0; i < payload[1].size(); ++i)
-    if (static_cast<std::string>(payload[1][i][0]) == topic)
-      for (int j = 0; j < payload[1][i][1].size(); ++j) nodes.push_back(payload[1][i][1][j]);
-  return nodes;
-}
-
 std::string run(const std::string& command) {
   std::string out;
   if (std::FILE* pipe = ::popen(command.c_str(), "r")) {
