@@ -94,13 +94,8 @@ int main(int argc, char** argv) {
     if (!out.empty()) writeResultCsv(out, model, samples);
     if (!report.empty()) writeReportJson(report, model, motion.origin, result, samples);
     if (!plot.empty()) {
-      writeResultCsv(plot + "/result.csv", model, samples);
-      writeDesiredCsv(plot + "/desired.csv", model, samples);
-      writeDrawingCsv(plot + "/drawing.csv", model, samples);
       writeReportJson(plot + "/report.json", model, motion.origin, result, samples);
-      const std::string command = std::string("/usr/bin/python3 '") + packageDirectory() +
-                                  "/scripts/plot_morph.py' '" + plot + "'";
-      if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
+      writePlots(plot, model, samples);
     }
     if (!args.quiet)
       std::fprintf(stderr, "%s after %d iterations: cost %.6g, %.3f s, max loop residual %.2e m\n",

@@ -136,35 +136,19 @@ SourceMotion readSourceBag(const std::string& path, std::string topic) {
   return readJointStateMsgs(states, stamped ? stamps : bag_times, where);
 }
 
-std::string json(double v) {
-  char b[32];
-  std::snprintf(b, sizeof(b), "%.10g", v);
-  return std::isfinite(v) ? b : "null";
-}
-
-std::string quoted(const std::string& s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (c == '\n') { out += "\\n"; continue; }
-    out += c;
-  }
-  return out + "\"";
-}
-
 void writeSummaryJson(const std::string& path, const std::string& state, const MorphResult& r,
                       const std::vector<MorphFeedback>& feedback) {
   std::ostringstream j;
-  j << "{\n  \"status\": " << quoted(state) << ",\n  \"message\": " << quoted(r.message) << ",\n"
+  j << "{\n  \"status\": " << jsonString(state) << ",\n  \"message\": " << jsonString(r.message) << ",\n"
     << "  \"error_code\": " << r.error_code << ",\n  \"iterations\": " << r.iterations << ",\n"
-    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << json(r.final_cost)
-    << ",\n  \"wall_time_s\": " << json(r.wall_time) << ",\n  \"max_loop_residual_m\": " << json(r.max_loop_residual)
+    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost)
+    << ",\n  \"wall_time_s\": " << jsonNumber(r.wall_time) << ",\n  \"max_loop_residual_m\": " << jsonNumber(r.max_loop_residual)
     << ",\n  \"samples\": " << r.trajectory.points.size() << ",\n  \"history\": [";
   for (size_t i = 0; i < feedback.size(); ++i) {
     const MorphFeedback& f = feedback[i];
-    j << (i ? ",\n" : "\n") << "    {\"iteration\": " << f.iteration << ", \"cost\": " << json(f.cost)
-      << ", \"descent\": " << json(f.descent) << ", \"method\": " << quoted(f.method) << ", \"step\": " << json(f.step)
-      << ", \"elapsed_s\": " << json(f.elapsed) << "}";
+    j << (i ? ",\n" : "\n") << "    {\"iteration\": " << f.iteration << ", \"cost\": " << jsonNumber(f.cost)
+      << ", \"descent\": " << jsonNumber(f.descent) << ", \"method\": " << jsonString(f.method) << ", \"step\": " << jsonNumber(f.step)
+      << ", \"elapsed_s\": " << jsonNumber(f.elapsed) << "}";
   }
   j << "\n  ]\n}\n";
   writeFileAtomically(path, j.str());
@@ -269,16 +253,11 @@ int main(int argc, char** argv) {
       if (!plot.empty()) {
         if (samples.desired_states.rows() != static_cast<long>(samples.times.size()))
           throw MorphError("result.desired: missing, nothing to plot against");
-        writeResultCsv(plot + "/result.csv", *model, samples);
-        writeDesiredCsv(plot + "/desired.csv", *model, samples);
-        writeDrawingCsv(plot + "/drawing.csv", *model, samples);
         {
           std::lock_guard<std::mutex> lock(feedback_mutex);
           writeSummaryJson(plot + "/report.json", state.toString(), *result, feedback);
         }
-        const std::string command = std::string("/usr/bin/python3 '") + packageDirectory() +
-                                    "/scripts/plot_morph.py' '" + plot + "'";
-        if (std::system(command.c_str()) != 0) throw MorphError(plot + ": plotting failed (is python3-matplotlib installed?)");
+        writePlots(plot, *model, samples);
         if (!quiet) std::fprintf(stderr, "morph_client: plots in %s\n", plot.c_str());
       }
       if (!bag_out.empty()) {

@@ -1,9 +1,12 @@
 #include "marionette_morph/io/result_writer.hpp"
 
+#include "marionette_morph/io/model_file.hpp"
+
 #include <unistd.h>
 
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -15,22 +18,6 @@ namespace marionette_morph {
 namespace {
 std::string temporaryName(const std::string& path) { return path + ".tmp" + std::to_string(::getpid()); }
 
-std::string number(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream s;
-  s << std::setprecision(12) << v;
-  return s.str();
-}
-
-std::string quoted(const std::string& text) {
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (c == '\n') { out += "\\n"; continue; }
-    out += c;
-  }
-  return out + "\"";
-}
 
 void writeTable(std::ostringstream& out, const std::vector<std::string>& header, const std::vector<double>& times,
                 const std::vector<const Matrix*>& blocks) {
@@ -79,6 +66,31 @@ void writeFileAtomically(const std::string& path, const std::string& text) {
   }
 }
 
+std::string jsonNumber(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream s;
+  s << std::setprecision(12) << v;
+  return s.str();
+}
+
+std::string jsonString(const std::string& text) {
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"' || c == '\\') out += '\\';
+    if (c == '\n') { out += "\\n"; continue; }
+    out += c;
+  }
+  return out + "\"";
+}
+
+void writePlots(const std::string& dir, const Model& model, const SampledResult& samples) {
+  writeResultCsv(dir + "/result.csv", model, samples);
+  writeDesiredCsv(dir + "/desired.csv", model, samples);
+  writeDrawingCsv(dir + "/drawing.csv", model, samples);
+  const std::string command = "/usr/bin/python3 '" + packageDirectory() + "/scripts/plot_morph.py' '" + dir + "'";
+  if (std::system(command.c_str()) != 0) throw MorphError(dir + ": plotting failed (is python3-matplotlib installed?)");
+}
+
 void writeResultCsv(const std::string& path, const Model& model, const SampledResult& s) {
   std::vector<std::string> header = stateInputHeader(model);
   for (const std::string& n : model.stringNames()) header.push_back(n + "_tension");
@@ -97,52 +109,52 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
                      const SampledResult& s) {
   std::ostringstream j;
   j << "{\n";
-  j << "  \"model\": " << quoted(model.name()) << ",\n";
-  j << "  \"source\": " << quoted(source) << ",\n";
+  j << "  \"model\": " << jsonString(model.name()) << ",\n";
+  j << "  \"source\": " << jsonString(source) << ",\n";
   j << "  \"iterations\": " << r.iterations << ",\n";
   j << "  \"converged\": " << (r.converged() ? "true" : "false") << ",\n";
-  j << "  \"status\": " << quoted(toString(r.status)) << ",\n";
-  j << "  \"message\": " << quoted(r.message) << ",\n";
-  j << "  \"final_cost\": " << number(r.cost) << ",\n";
-  j << "  \"wall_time_s\": " << number(r.wall_time_s) << ",\n";
-  j << "  \"horizon_s\": " << number(s.times.back() - s.times.front()) << ",\n";
+  j << "  \"status\": " << jsonString(toString(r.status)) << ",\n";
+  j << "  \"message\": " << jsonString(r.message) << ",\n";
+  j << "  \"final_cost\": " << jsonNumber(r.cost) << ",\n";
+  j << "  \"wall_time_s\": " << jsonNumber(r.wall_time_s) << ",\n";
+  j << "  \"horizon_s\": " << jsonNumber(s.times.back() - s.times.front()) << ",\n";
   j << "  \"samples\": " << s.times.size() << ",\n";
-  j << "  \"max_loop_residual_m\": " << number(s.max_loop_residual) << ",\n";
+  j << "  \"max_loop_residual_m\": " << jsonNumber(s.max_loop_residual) << ",\n";
   j << "  \"rms_tracking_error\": {";
   for (int i = 0; i < model.numConfiguration(); ++i)
-    j << (i ? ", " : "") << quoted(model.configurationNames()[i]) << ": " << number(s.rms_position_error[i]);
+    j << (i ? ", " : "") << jsonString(model.configurationNames()[i]) << ": " << jsonNumber(s.rms_position_error[i]);
   j << "},\n  \"max_tracking_error\": {";
   for (int i = 0; i < model.numConfiguration(); ++i)
-    j << (i ? ", " : "") << quoted(model.configurationNames()[i]) << ": " << number(s.max_position_error[i]);
-  j << "},\n  \"off_track_threshold\": " << number(s.off_track_threshold) << ",\n  \"off_track_intervals_s\": {";
+    j << (i ? ", " : "") << jsonString(model.configurationNames()[i]) << ": " << jsonNumber(s.max_position_error[i]);
+  j << "},\n  \"off_track_threshold\": " << jsonNumber(s.off_track_threshold) << ",\n  \"off_track_intervals_s\": {";
   bool first = true;
   for (size_t i = 0; i < s.off_track_intervals.size(); ++i) {
     if (s.off_track_intervals[i].empty()) continue;
-    j << (first ? "" : ", ") << quoted(model.configurationNames()[i]) << ": [";
+    j << (first ? "" : ", ") << jsonString(model.configurationNames()[i]) << ": [";
     for (size_t k = 0; k < s.off_track_intervals[i].size(); ++k)
-      j << (k ? ", " : "") << "[" << number(s.off_track_intervals[i][k].first) << ", "
-        << number(s.off_track_intervals[i][k].second) << "]";
+      j << (k ? ", " : "") << "[" << jsonNumber(s.off_track_intervals[i][k].first) << ", "
+        << jsonNumber(s.off_track_intervals[i][k].second) << "]";
     j << "]";
     first = false;
   }
   j << "},\n  \"strings\": [";
   for (int k = 0; k < model.numStrings(); ++k) {
-    j << (k ? "," : "") << "\n    {\"name\": " << quoted(model.stringNames()[k])
-      << ", \"min_tension_n\": " << number(s.tensions.col(k).minCoeff())
-      << ", \"max_tension_n\": " << number(s.tensions.col(k).maxCoeff()) << ", \"pushing_intervals_s\": [";
+    j << (k ? "," : "") << "\n    {\"name\": " << jsonString(model.stringNames()[k])
+      << ", \"min_tension_n\": " << jsonNumber(s.tensions.col(k).minCoeff())
+      << ", \"max_tension_n\": " << jsonNumber(s.tensions.col(k).maxCoeff()) << ", \"pushing_intervals_s\": [";
     for (size_t i = 0; i < s.pushing_intervals[k].size(); ++i)
-      j << (i ? ", " : "") << "[" << number(s.pushing_intervals[k][i].first) << ", "
-        << number(s.pushing_intervals[k][i].second) << "]";
+      j << (i ? ", " : "") << "[" << jsonNumber(s.pushing_intervals[k][i].first) << ", "
+        << jsonNumber(s.pushing_intervals[k][i].second) << "]";
     j << "]}";
   }
   j << "\n  ],\n  \"history\": [";
   for (size_t i = 0; i < r.history.size(); ++i) {
     const IterationReport& h = r.history[i];
-    j << (i ? "," : "") << "\n    {\"iteration\": " << h.iteration << ", \"cost\": " << number(h.cost)
-      << ", \"descent\": " << number(h.descent) << ", \"method\": " << quoted(toString(h.method))
-      << ", \"step\": " << number(h.step) << ", \"line_search_trials\": " << h.line_search_trials
-      << ", \"elapsed_s\": " << number(h.elapsed_s);
-    if (!h.note.empty()) j << ", \"note\": " << quoted(h.note);
+    j << (i ? "," : "") << "\n    {\"iteration\": " << h.iteration << ", \"cost\": " << jsonNumber(h.cost)
+      << ", \"descent\": " << jsonNumber(h.descent) << ", \"method\": " << jsonString(toString(h.method))
+      << ", \"step\": " << jsonNumber(h.step) << ", \"line_search_trials\": " << h.line_search_trials
+      << ", \"elapsed_s\": " << jsonNumber(h.elapsed_s);
+    if (!h.note.empty()) j << ", \"note\": " << jsonString(h.note);
     j << "}";
   }
   j << "\n  ]\n}\n";

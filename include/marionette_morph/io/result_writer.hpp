@@ -28,6 +28,15 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
 /// of the desired configuration at every sample: for the plots' frames.
 void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& samples);
 
+/// The plots of a morph in `dir`: result.csv, desired.csv and drawing.csv from the
+/// samples, then scripts/plot_morph.py over them and the report.json the caller has
+/// written there. Throws MorphError if plotting fails.
+void writePlots(const std::string& dir, const Model& model, const SampledResult& samples);
+
+/// JSON text of a number (null for NaN or Inf) and of a string (quoted, escaped).
+std::string jsonNumber(double value);
+std::string jsonString(const std::string& text);
+
 /// Writes `text` atomically.
 void writeFileAtomically(const std::string& path, const std::string& text);
 
