@@ -68,7 +68,8 @@ RestPoseResult findRestPose(const Model& model, const Vector& nominal, double to
       n_basis = qfull.rightCols(nd - ns);
       lambda = (jd * jd.transpose()).ldlt().solve(jd * g);
     }
-    const Vector reduced_gradient = n_basis.transpose() * (g - (ns > 0 ? Vector(constraintJacobian(model, q).leftCols(nd).transpose() * lambda) : Vector::Zero(nd)));
+    // N' (g - J' lambda) = N' g: the basis spans the Jacobian's null space.
+    const Vector reduced_gradient = n_basis.transpose() * g;
     // Reduced Hessian of the Lagrangian by central differences of its exact gradient.
     Matrix h(nd, nd);
     const double step = 1e-6;

@@ -209,8 +209,7 @@ void MorphServer::run(Job& job) {
     std::lock_guard<std::mutex> lock(mutex_);
     reason = stop_reason_;
   }
-  if (result.status == SolverStatus::kCancelled) {
-    msg.error_code = MorphResult::PREEMPTED;
+  if (result.status == SolverStatus::kCancelled) {  // createResultMsg: error_code PREEMPTED
     msg.message = (reason.empty() ? "stopped" : reason) + ": " + msg.message;
     ROS_INFO("morph_server: %s", msg.message.c_str());
     goal.setCanceled(msg, msg.message);
