@@ -55,9 +55,10 @@ add_library(marionette_morph_core STATIC
   src/io/morph_job.cpp
 )
 target_include_directories(marionette_morph_core PUBLIC include)
+find_package(Threads REQUIRED)
 target_link_libraries(marionette_morph_core PUBLIC Eigen3::Eigen yaml-cpp
   SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense
-  urdfdom::urdfdom_model)
+  urdfdom::urdfdom_model Threads::Threads)
 target_compile_definitions(marionette_morph_core PUBLIC
   MARIONETTE_MORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(marionette_morph_core PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -1,6 +1,7 @@
 // The CVODES integrator and the dense trajectories it records.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "marionette_morph/core/cubic_spline.hpp"
@@ -61,10 +62,59 @@ TEST(Cvodes, ForwardSolutionQuadratureAndDenseOutputMatchTheExactSolution) {
     EXPECT_NEAR(y[0], std::cos(w * t), 1e-6) << t;
     EXPECT_NEAR(yd[0], -w * std::sin(w * t), 1e-4) << t;
   }
-  // Steps end on every grid time (the grid's knots are in the record).
+  // Every grid time is reported and is a knot of the record.
   EXPECT_EQ(osc.grid_hits.size(), 21u);
   for (double g : grid(0, 2, 0.1))
     EXPECT_TRUE(std::any_of(record.times().begin(), record.times().end(), [&](double t) { return std::abs(t - g) < 1e-12; }));
+}
+
+TEST(Cvodes, GridOnlyRecordsAndStepsEndingOnTheGrid) {
+  const double w = 2.0 * M_PI;
+  const std::vector<double> g = grid(0, 2, 0.05);
+  CvodesIntegrator integrator;
+  // Grid-only record: the knots are exactly the grid, values from the interpolant.
+  {
+    Oscillator osc(w);
+    IntegratorSettings s;
+    s.report_every_step = false;
+    DenseTrajectory record;
+    const IntegrationOutcome out = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), g, s, &record);
+    ASSERT_TRUE(out.ok()) << out.message;
+    ASSERT_EQ(record.numKnots(), static_cast<int>(g.size()));
+    EXPECT_EQ(osc.grid_hits.size(), g.size());
+    for (int k = 0; k < record.numKnots(); ++k) {
+      EXPECT_NEAR(record.times()[k], g[k], 1e-12);
+      EXPECT_NEAR(record.knotValue(k)[0], std::cos(w * g[k]), 1e-6) << g[k];
+      EXPECT_NEAR(record.knotDerivative(k)[0], -w * std::sin(w * g[k]), 1e-5) << g[k];
+    }
+  }
+  // Steps ending on the grid: at least one step per grid interval.
+  {
+    Oscillator osc(w);
+    IntegratorSettings free_steps, on_grid;
+    on_grid.steps_end_on_grid = true;
+    free_steps.max_step = on_grid.max_step = 1.0;
+    const IntegrationOutcome a = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), g, free_steps);
+    const IntegrationOutcome b = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), g, on_grid);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_GE(b.steps, static_cast<long>(g.size()) - 1);
+    EXPECT_NEAR(a.final_state[0], b.final_state[0], 1e-6);
+  }
+}
+
+TEST(DenseTrajectory, LinearInterpolationRepresentsAPiecewiseLinearFunctionExactly) {
+  DenseTrajectory u(1, DenseTrajectory::Interpolation::kLinear);
+  const Vector ignored = Vector::Constant(1, 99.0);  // knot derivatives play no part
+  u.append(0.0, Vector::Constant(1, 0.0), ignored);
+  u.append(1.0, Vector::Constant(1, 2.0), ignored);
+  u.append(3.0, Vector::Constant(1, -2.0), ignored);
+  Vector y(1), yd(1);
+  u.evaluate(0.25, y, yd);
+  EXPECT_DOUBLE_EQ(y[0], 0.5);
+  EXPECT_DOUBLE_EQ(yd[0], 2.0);
+  u.evaluate(2.0, y, yd);
+  EXPECT_DOUBLE_EQ(y[0], 0.0);
+  EXPECT_DOUBLE_EQ(yd[0], -2.0);
 }
 
 TEST(Cvodes, BackwardIntegrationRecordsInIncreasingTime) {

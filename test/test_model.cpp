@@ -164,6 +164,31 @@ TEST(Constraints, JacobianMatchesFiniteDifferencesAndProjectionLandsOnTheManifol
   }
 }
 
+TEST(Constraints, PuppetJacobianMatchesFiniteDifferencesAndVelocities) {
+  // The chain-rule Jacobian (one kinematics pass) on a tree with six strings: against
+  // central differences of phi, and phi_dot = J qdot at random velocities.
+  const Model puppet(loadModelDescription(modelFilePath("puppet")));
+  const int nq = puppet.numConfiguration();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  for (int trial = 0; trial < 5; ++trial) {
+    Vector q = puppet.restState().head(nq), qd(nq);
+    for (int i = 0; i < nq; ++i) {
+      q[i] += 0.3 * unit(rng);
+      qd[i] = unit(rng);
+    }
+    const Matrix j = constraintJacobian(puppet, q);
+    for (int c = 0; c < nq; ++c) {
+      Vector qp = q, qm = q;
+      qp[c] += 1e-6;
+      qm[c] -= 1e-6;
+      const Vector fd = (constraintResidual(puppet, qp) - constraintResidual(puppet, qm)) / 2e-6;
+      EXPECT_LT((j.col(c) - fd).cwiseAbs().maxCoeff(), 1e-7) << "trial " << trial << " column " << c;
+    }
+    EXPECT_LT((j * qd - constraintVelocityResidual(puppet, q, qd)).cwiseAbs().maxCoeff(), 1e-12) << "trial " << trial;
+  }
+}
+
 TEST(ModelDescription, BadDescriptionsAreRejectedWithTheirName) {
   ModelDescription d = paperArmDescription();
   d.strings[0].body = "wrist";

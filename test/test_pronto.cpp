@@ -126,9 +126,21 @@ TEST_F(WavingResult, JointsTrackTheSourceWhereTheStringCanAct) {
               samples_->rms_position_error[1]);
 }
 
+/// The package's options with tight integration tolerances: for checks whose oracle is
+/// a finite difference of integrated costs (the production tolerances are looser).
+SolverOptions tightOptions(SolverOptions options) {
+  options.state_integration.relative_tolerance = 1e-10;
+  options.state_integration.absolute_tolerance = 1e-12;
+  options.state_integration.report_every_step = true;
+  options.riccati_integration.relative_tolerance = 1e-9;
+  options.riccati_integration.absolute_tolerance = 1e-11;
+  options.output_integration.report_every_step = true;
+  return options;
+}
+
 TEST(Descent, DescentDerivativeMatchesFiniteDifferenceOfProjectedCost) {
   WavingMorph w;
-  const SolverOptions& options = w.config.options;
+  const SolverOptions options = tightOptions(w.config.options);
   CvodesIntegrator integrator;
   const Curve initial{&w.initial.x, &w.initial.u};
   ProjectionOutcome base = project(w.problem, initial, nullptr, options, integrator, nullptr);
@@ -147,27 +159,39 @@ TEST(Descent, DescentDerivativeMatchesFiniteDifferenceOfProjectedCost) {
 }
 
 TEST(Projection, ProjectingAnAdmissibleTrajectoryReturnsIt) {
+  // Exactly true in continuous time; numerically true to the integration tolerance when
+  // every step is stored, and to the grid representation's accuracy (cubic Hermite at
+  // 10 ms) with the production options, which store iterates at the grid only.
   WavingMorph w;
-  SolverOptions options = w.config.options;
-  options.max_iterations = 1;  // one step away from rest: admissible and non-trivial
-  ProntoSolver solver(w.problem, options);
-  const SolverResult one = solver.solve(w.initial);
-  ASSERT_EQ(one.iterations, 1) << one.message;
-  CvodesIntegrator integrator;
-  LocalModel local(w.problem, one.trajectory);
-  FeedbackGain regulator;
-  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
-  const Curve curve{&one.trajectory.x, &one.trajectory.u};
-  const ProjectionOutcome again = project(w.problem, curve, &regulator, options, integrator, nullptr);
-  ASSERT_TRUE(again.ok) << again.message;
-  double dx = 0.0, du = 0.0;
-  for (double t : w.problem.grid) {
-    dx = std::max(dx, (again.trajectory.x(t) - one.trajectory.x(t)).lpNorm<Eigen::Infinity>());
-    du = std::max(du, (again.trajectory.u(t) - one.trajectory.u(t)).lpNorm<Eigen::Infinity>());
+  struct Case {
+    const char* name;
+    SolverOptions options;
+    double max_dx, max_du;
+  };
+  for (const Case& c : {Case{"every step, tight tolerances", tightOptions(w.config.options), 1e-5, 1e-4},
+                        Case{"production options", w.config.options, 1e-4, 5e-4}}) {
+    SolverOptions options = c.options;
+    options.max_iterations = 1;  // one step away from rest: admissible and non-trivial
+    ProntoSolver solver(w.problem, options);
+    const SolverResult one = solver.solve(w.initial);
+    ASSERT_EQ(one.iterations, 1) << one.message;
+    CvodesIntegrator integrator;
+    LocalModel local(w.problem, one.trajectory);
+    FeedbackGain regulator;
+    ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+    const Curve curve{&one.trajectory.x, &one.trajectory.u};
+    const ProjectionOutcome again = project(w.problem, curve, &regulator, options, integrator, nullptr);
+    ASSERT_TRUE(again.ok) << again.message;
+    double dx = 0.0, du = 0.0;
+    for (double t : w.problem.grid) {
+      dx = std::max(dx, (again.trajectory.x(t) - one.trajectory.x(t)).lpNorm<Eigen::Infinity>());
+      du = std::max(du, (again.trajectory.u(t) - one.trajectory.u(t)).lpNorm<Eigen::Infinity>());
+    }
+    std::printf("%s: re-projection moves x by %.2e, u by %.2e\n", c.name, dx, du);
+    EXPECT_LT(dx, c.max_dx) << c.name;
+    EXPECT_LT(du, c.max_du) << c.name;
+    EXPECT_NEAR(again.cost, one.cost, 1e-5 * one.cost) << c.name;
   }
-  EXPECT_LT(dx, 1e-5);
-  EXPECT_LT(du, 1e-3);
-  EXPECT_NEAR(again.cost, one.cost, 1e-6 * one.cost);
 }
 
 TEST(Regulator, FeedbackStabilizesAPerturbedArm) {
@@ -187,9 +211,12 @@ TEST(Regulator, FeedbackStabilizesAPerturbedArm) {
   const Vector x_rest = w.problem.initial_state;
   auto deviation = [&](const ProjectionOutcome& p, double t) { return (p.trajectory.x(t) - x_rest).head(2).norm(); };
   std::printf("joint deviation at 1 s: open loop %.3e, closed loop %.3e\n", deviation(open, 1.0), deviation(closed, 1.0));
-  EXPECT_GT(deviation(open, 1.0), 1e-3);                          // still swinging
-  EXPECT_LT(deviation(closed, 1.0), 0.05 * deviation(open, 1.0));  // the regulator brings it back
-  EXPECT_LT(deviation(closed, 5.0), 1e-6);
+  for (double t : {5.0, 9.0})
+    std::printf("joint deviation at %.0f s: open loop %.3e, closed loop %.3e\n", t, deviation(open, t), deviation(closed, t));
+  EXPECT_GT(deviation(open, 1.0), 1e-2);                          // swinging
+  EXPECT_LT(deviation(closed, 1.0), 0.5 * deviation(open, 1.0));  // the regulator brings it back
+  EXPECT_LT(deviation(closed, 5.0), 0.1 * deviation(open, 5.0));
+  EXPECT_LT(deviation(closed, 9.0), 1e-3 * deviation(closed, 1.0));  // and it keeps decaying
 }
 
 TEST(Projection, ADivergingTrialIsAFailedProjectionNotACrash) {

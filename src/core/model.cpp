@@ -166,14 +166,28 @@ Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vec
 }
 
 Matrix constraintJacobian(const Model& model, const Vector& q) {
-  // phi_dot = J qdot exactly, so the columns are phi_dot at unit velocities.
+  // One kinematics pass, then per string the chain from its hook's body to the root:
+  // d hook / d q_j = axis_j x (hook - origin_j) (revolute) or axis_j (prismatic), and
+  // phi = |hook - anchor| - length has d phi = n . (d hook - d anchor) - d length.
   const int nq = model.numConfiguration();
-  Matrix jac(model.numStrings(), nq);
-  Vector e = Vector::Zero(nq);
-  for (int j = 0; j < nq; ++j) {
-    e[j] = 1.0;
-    jac.col(j) = constraintVelocityResidual(model, q, e);
-    e[j] = 0.0;
+  Matrix jac = Matrix::Zero(model.numStrings(), nq);
+  const Vector zero = Vector::Zero(nq);
+  thread_local detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  const auto& bodies = model.description().bodies;
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
+    const Vector3 n = (p.hook - p.anchor).normalized();
+    for (int i = model.stringBody(s); i >= 0; i = bodies[i].parent) {
+      const int var = model.bodyVariable(i);
+      if (var < 0) continue;
+      if (bodies[i].joint_type == JointType::kRevolute) jac(s, var) += n.dot(k.axis[i].cross(p.hook - k.origin[i]));
+      else if (bodies[i].joint_type == JointType::kPrismatic) jac(s, var) += n.dot(k.axis[i]);
+    }
+    const std::array<int, 3>& anchor = model.stringAnchorIndex(s);
+    for (int a = 0; a < 3; ++a)
+      if (anchor[a] >= 0) jac(s, anchor[a]) -= n[a];
+    jac(s, model.stringLengthIndex(s)) -= 1.0;
   }
   return jac;
 }

@@ -12,14 +12,30 @@
 namespace marionette_morph {
 
 namespace {
-constexpr int kChunk = 8;
-using Dual = Eigen::AutoDiffScalar<Eigen::Matrix<double, kChunk, 1>>;
-using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
-
-DualVector constant(const Vector& v) {
-  DualVector d(v.size());
-  for (int i = 0; i < v.size(); ++i) d[i] = Dual(v[i], Eigen::Matrix<double, kChunk, 1>::Zero());
-  return d;
+/// dr/dq into the first nq columns of data.residual_jacobian, `Chunk` directions per
+/// dual-number pass (4 for small models, 8 otherwise: no idle derivative lanes).
+template <int Chunk>
+void residualConfigurationJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
+                                   const Vector& qdd, const Vector& lambda) {
+  using Dual = Eigen::AutoDiffScalar<Eigen::Matrix<double, Chunk, 1>>;
+  using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
+  auto constant = [](const Vector& v) {
+    DualVector d(v.size());
+    for (int i = 0; i < v.size(); ++i) d[i] = Dual(v[i], Eigen::Matrix<double, Chunk, 1>::Zero());
+    return d;
+  };
+  const int nq = static_cast<int>(q.size()), ny = static_cast<int>(data.residual_jacobian.rows());
+  DualVector q_ad = constant(q);
+  const DualVector qd_ad = constant(qd), qdd_ad = constant(qdd), lambda_ad = constant(lambda);
+  DualVector r;
+  for (int first = 0; first < nq; first += Chunk) {
+    const int count = std::min(Chunk, nq - first);
+    for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 1.0;
+    detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r);
+    for (int row = 0; row < ny; ++row)
+      data.residual_jacobian.block(row, first, 1, count) = r[row].derivatives().head(count).transpose();
+    for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 0.0;
+  }
 }
 }  // namespace
 
@@ -29,26 +45,15 @@ DualVector constant(const Vector& v) {
 //    polynomial in qdot (velocity-product and damping terms);
 //  - u: one-sided differences, exact because r is affine in u.
 void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
-  const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
-  const int nx = model.numState(), nu = model.numInput(), ny = nd + ns;
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  const int nx = model.numState(), nu = model.numInput();
   computeDynamics(model, data, x, u);  // also factorizes K and solves y
   const Vector q = x.head(nq), lambda = data.multipliers;
   Vector qd = x.tail(nq), qdd(nq);
   qdd << data.acc_mult.head(nd), u;
   // q directions.
-  {
-    DualVector q_ad = constant(q);
-    const DualVector qd_ad = constant(qd), qdd_ad = constant(qdd), lambda_ad = constant(lambda);
-    DualVector r;
-    for (int first = 0; first < nq; first += kChunk) {
-      const int count = std::min(kChunk, nq - first);
-      for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 1.0;
-      detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r);
-      for (int row = 0; row < ny; ++row)
-        data.residual_jacobian.block(row, first, 1, count) = r[row].derivatives().head(count).transpose();
-      for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 0.0;
-    }
-  }
+  if (nq <= 4) residualConfigurationJacobian<4>(model, data, q, qd, qdd, lambda);
+  else residualConfigurationJacobian<8>(model, data, q, qd, qdd, lambda);
   Vector r_plus, r_minus;
   for (int j = 0; j < nq; ++j) {
     const double saved = qd[j];
@@ -79,19 +84,20 @@ void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const
                                       const Vector& u, const Vector& costate) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   const int nx = model.numState();
-  // Gradient of costate' f: only the q_dyn_ddot rows of f are nonlinear.
+  // Gradient of costate' f: only the q_dyn_ddot rows of f are nonlinear. Its
+  // derivatives by forward differences of the exact (dual-number) first derivatives:
+  // the step sqrt(eps) balances truncation and round-off to ~1e-8 relative.
   const Vector p_acc = costate.segment(nq, nd);
+  computeDynamicsDerivatives(model, data, x, u);
+  const Vector gx = data.A.middleRows(nq, nd).transpose() * p_acc;
+  const Vector gu = data.B.middleRows(nq, nd).transpose() * p_acc;
   Vector xp = x;
   for (int j = 0; j < nx; ++j) {
-    const double h = 1e-5 * (1.0 + std::abs(x[j]));
+    const double h = 1.5e-8 * (1.0 + std::abs(x[j]));
     xp[j] = x[j] + h;
     computeDynamicsDerivatives(model, data, xp, u);
-    const Vector gx_plus = data.A.middleRows(nq, nd).transpose() * p_acc;
-    const Vector gu_plus = data.B.middleRows(nq, nd).transpose() * p_acc;
-    xp[j] = x[j] - h;
-    computeDynamicsDerivatives(model, data, xp, u);
-    data.hess_xx.col(j) = (gx_plus - data.A.middleRows(nq, nd).transpose() * p_acc) / (2 * h);
-    data.hess_xu.row(j) = ((gu_plus - data.B.middleRows(nq, nd).transpose() * p_acc) / (2 * h)).transpose();
+    data.hess_xx.col(j) = (data.A.middleRows(nq, nd).transpose() * p_acc - gx) / h;
+    data.hess_xu.row(j) = ((data.B.middleRows(nq, nd).transpose() * p_acc - gu) / h).transpose();
     xp[j] = x[j];
   }
   data.hess_xx = 0.5 * (data.hess_xx + data.hess_xx.transpose()).eval();

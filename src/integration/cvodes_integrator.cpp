@@ -5,7 +5,9 @@
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <Eigen/LU>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -22,6 +24,7 @@ struct CvodesIntegrator::Impl {
   std::string last_error;    // from our callbacks: the root cause
   std::string solver_error;  // from CVODES' error handler
   long rhs_evaluations = 0;
+  std::vector<double> knot_t, knot_y, knot_d;  // the record's knots, in integration order
 };
 
 namespace {
@@ -92,6 +95,40 @@ void errCallback(int, const char*, const char*, char* msg, void* user) {
   static_cast<Impl*>(user)->solver_error = msg;
 }
 
+/// A dense direct linear solver for CVODES' Newton matrices on Eigen's (vectorized)
+/// partial-pivoting LU; the matrix stays a SUNDIALS dense matrix.
+struct EigenDenseSolver {
+  Eigen::PartialPivLU<Matrix> lu;
+  static EigenDenseSolver& of(SUNLinearSolver s) { return *static_cast<EigenDenseSolver*>(s->content); }
+  static SUNLinearSolver create(SUNContext context) {
+    SUNLinearSolver s = SUNLinSolNewEmpty(context);
+    if (!s) return nullptr;
+    s->content = new EigenDenseSolver;
+    s->ops->gettype = [](SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; };
+    s->ops->initialize = [](SUNLinearSolver) { return 0; };
+    s->ops->setup = [](SUNLinearSolver self, SUNMatrix a) {
+      const long n = SUNDenseMatrix_Rows(a);
+      Eigen::PartialPivLU<Matrix>& lu = of(self).lu;
+      lu.compute(Eigen::Map<const Matrix>(SUNDenseMatrix_Data(a), n, n));
+      // A singular Newton matrix (a zero pivot): recoverable, CVODES retries with a
+      // smaller step.
+      const double scale = lu.matrixLU().cwiseAbs().maxCoeff();
+      return lu.matrixLU().diagonal().cwiseAbs().minCoeff() > 1e-14 * scale ? 0 : 1;
+    };
+    s->ops->solve = [](SUNLinearSolver self, SUNMatrix, N_Vector x, N_Vector b, realtype) {
+      view(x) = of(self).lu.solve(view(b));
+      return 0;
+    };
+    s->ops->free = [](SUNLinearSolver self) {
+      delete &of(self);
+      self->content = nullptr;
+      SUNLinSolFreeEmpty(self);
+      return 0;
+    };
+    return s;
+  }
+};
+
 /// RAII for the CVODES objects of one integration.
 struct CvodesRun {
   void* mem = nullptr;
@@ -132,6 +169,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   impl.solver_error.clear();
   impl.rhs_evaluations = 0;
 
+  const auto clock_start = std::chrono::steady_clock::now();
   IntegrationOutcome out;
   out.time_reached = t0;
   out.final_state = y0;
@@ -160,7 +198,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetMaxNumSteps(run.mem, max_steps);
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
-    run.solver = SUNLinSol_Dense(run.y, run.matrix, impl.context);
+    run.solver = EigenDenseSolver::create(impl.context);
     CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
     if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
     if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
@@ -184,8 +222,13 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   Vector y_now = y0;
   system.onStep(t0, y_now, true);
   // Knots in integration order; a backward run is reversed into the record at the end.
-  std::vector<double> knot_t;
-  std::vector<double> knot_y, knot_d;
+  // (Buffers kept by the integrator: their capacity is reused run after run.)
+  std::vector<double>& knot_t = impl.knot_t;
+  std::vector<double>& knot_y = impl.knot_y;
+  std::vector<double>& knot_d = impl.knot_d;
+  knot_t.clear();
+  knot_y.clear();
+  knot_d.clear();
   auto keep = [&](double tk, const Vector& yk, const Eigen::Ref<const Vector>& dk) {
     knot_t.push_back(tk);
     knot_y.insert(knot_y.end(), yk.data(), yk.data() + n);
@@ -195,8 +238,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     if (!system.rhs(t0, y_now, impl.ydot)) return fail("the right-hand side failed at the initial time");
     keep(t0, y_now, impl.ydot);
   }
+  // Steps end on the grid times only if asked (inputs that change law there); otherwise
+  // the grid values come from CVODES' interpolant, projected onto the manifold.
   size_t next = 0;
-  CVodeSetStopTime(run.mem, stops[0]);
+  CVodeSetStopTime(run.mem, settings.steps_end_on_grid ? stops[0] : t1);
+  const double eps = 1e-12 * std::max(1.0, std::abs(t1));
+  Vector y_grid(n);
   double t = t0;
   while (true) {
     if (cancel && cancel->load(std::memory_order_relaxed)) {
@@ -208,18 +255,33 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
     if (++out.steps > max_steps)
       return fail("more than " + std::to_string(max_steps) + " steps by t = " + std::to_string(t));
+    // Grid times passed inside this step, from the interpolant.
+    while (next + 1 < stops.size() && (t - stops[next]) * direction > eps) {
+      const double tg = stops[next++];
+      CVodeGetDky(run.mem, tg, 0, run.dky);
+      y_grid = view(run.dky);
+      if (system.hasProjection() && !system.project(tg, y_grid))
+        return fail("the interpolated solution cannot be projected at t = " + std::to_string(tg));
+      system.onStep(tg, y_grid, true);
+      if (record) {
+        CVodeGetDky(run.mem, tg, 1, run.dky);
+        keep(tg, y_grid, view(run.dky));
+      }
+    }
     y_now = view(run.y);
-    const bool on_grid = std::abs(t - stops[next]) <= 1e-12 * std::max(1.0, std::abs(t1));
+    const bool on_grid = std::abs(t - stops[next]) <= eps;
     if (on_grid) t = stops[next];
-    system.onStep(t, y_now, on_grid);
-    if (record) {
-      CVodeGetDky(run.mem, t, 1, run.dky);
-      keep(t, y_now, view(run.dky));
+    if (on_grid || settings.report_every_step) {
+      system.onStep(t, y_now, on_grid);
+      if (record) {
+        CVodeGetDky(run.mem, t, 1, run.dky);
+        keep(t, y_now, view(run.dky));
+      }
     }
     out.time_reached = t;
     if (on_grid) {
       if (++next == stops.size()) break;
-      CVodeSetStopTime(run.mem, stops[next]);
+      if (settings.steps_end_on_grid) CVodeSetStopTime(run.mem, stops[next]);
     }
   }
   if (record) {
@@ -241,8 +303,8 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     long nje = 0, nni = 0;
     CVodeGetNumJacEvals(run.mem, &nje);
     CVodeGetNumNonlinSolvIters(run.mem, &nni);
-    std::fprintf(stderr, "integrate n=%d [%g -> %g]: steps %ld rhs %ld jac %ld newton %ld\n", n, t0, t1, out.steps,
-                 impl.rhs_evaluations, nje, nni);
+    std::fprintf(stderr, "integrate n=%d [%g -> %g]: steps %ld rhs %ld jac %ld newton %ld  %.4f s\n", n, t0, t1, out.steps,
+                 impl.rhs_evaluations, nje, nni, std::chrono::duration<double>(std::chrono::steady_clock::now() - clock_start).count());
   }
   return out;
 }

@@ -42,6 +42,10 @@ void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y) const {
   const int k = segment(t);
   const double t0 = times_[k], h = times_[k + 1] - t0;
   const double s = std::clamp((t - t0) / h, 0.0, 1.0);
+  if (interpolation_ == Interpolation::kLinear) {
+    y = (1.0 - s) * knotValue(k) + s * knotValue(k + 1);
+    return;
+  }
   const double s2 = s * s, s3 = s2 * s;
   const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
   y = h00 * knotValue(k) + (h10 * h) * knotDerivative(k) + h01 * knotValue(k + 1) + (h11 * h) * knotDerivative(k + 1);
@@ -52,6 +56,10 @@ void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y, Eigen::Ref<Vector
   evaluate(t, y);
   const int k = last_segment_;
   const double t0 = times_[k], h = times_[k + 1] - t0;
+  if (interpolation_ == Interpolation::kLinear) {
+    ydot = (knotValue(k + 1) - knotValue(k)) / h;
+    return;
+  }
   const double s = std::clamp((t - t0) / h, 0.0, 1.0);
   const double s2 = s * s;
   const double d00 = (6 * s2 - 6 * s) / h, d10 = 3 * s2 - 4 * s + 1, d01 = (-6 * s2 + 6 * s) / h, d11 = 3 * s2 - 2 * s;

@@ -27,8 +27,13 @@ void Curve::evaluate(double t, Vector& alpha, Vector& mu) const {
   x->evaluate(t, alpha);
   u->evaluate(t, mu);
   if (z && gamma != 0.0) {
-    alpha += gamma * (*z)(t);
-    mu += gamma * (*v)(t);
+    thread_local Vector w;
+    w.resize(z->dimension());
+    z->evaluate(t, w);
+    alpha += gamma * w;
+    w.resize(v->dimension());
+    v->evaluate(t, w);
+    mu += gamma * w;
   }
 }
 

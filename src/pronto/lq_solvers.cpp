@@ -3,41 +3,78 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <limits>
+#include <mutex>
+#include <thread>
 
 namespace marionette_morph {
 
 // ---------------------------------------------------------------------------
-LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, double spacing)
+void parallelFor(int count, int threads, const std::function<void(int first, int stride)>& work) {
+  const int workers = std::max(1, std::min(threads, count));
+  std::vector<std::thread> pool;
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  auto guarded = [&](int first) {
+    try {
+      work(first, workers);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
+    }
+  };
+  for (int w = 1; w < workers; ++w) pool.emplace_back(guarded, w);
+  guarded(0);
+  for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads, double spacing)
     : problem_(problem), iterate_(iterate), cost_(problem), data_(*problem.model),
       cached_time_(std::numeric_limits<double>::quiet_NaN()) {
   const Model& model = *problem.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
   x.resize(nx);
   u.resize(nu);
-  // Knot times: the iterate's steps, thinned to `spacing`, plus the grid.
+  // Knot times: the grid and the iterate's knots, thinned to `spacing`, with both ends.
   std::vector<double> times = problem.grid;
-  double last = -std::numeric_limits<double>::infinity();
-  for (double t : iterate.x.times())
-    if (t - last >= spacing) {
-      times.push_back(t);
-      last = t;
-    }
+  times.insert(times.end(), iterate.x.times().begin(), iterate.x.times().end());
+  std::sort(times.begin(), times.end());
+  {
+    std::vector<double> thinned;
+    for (double t : times)
+      if (thinned.empty() || t - thinned.back() >= spacing - 1e-12) thinned.push_back(t);
+    if (thinned.back() < times.back()) thinned.push_back(times.back());
+    times.swap(thinned);
+  }
   std::sort(times.begin(), times.end());
   times.erase(std::unique(times.begin(), times.end(), [](double a, double b) { return b - a < 1e-9; }), times.end());
-  Matrix rows(nd * (nx + nu), times.size());
-  for (size_t k = 0; k < times.size(); ++k) {
-    iterate_.x.evaluate(times[k], x);
-    iterate_.u.evaluate(times[k], u);
-    computeDynamicsDerivatives(model, data_, x, u);
-    Eigen::Map<Matrix>(rows.col(k).data(), nd, nx) = data_.A.middleRows(nq, nd);
-    Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nd, nu) = data_.B.middleRows(nq, nd);
+  const int count = static_cast<int>(times.size());
+  Matrix states(nx, count), inputs(nu, count);  // gathered serially: segment caches
+  for (int k = 0; k < count; ++k) {
+    iterate_.x.evaluate(times[k], states.col(k));
+    iterate_.u.evaluate(times[k], inputs.col(k));
   }
+  Matrix rows(nd * (nx + nu), count);
+  parallelFor(count, threads, [&](int first, int stride) {
+    ModelData data(model);
+    for (int k = first; k < count; k += stride) {
+      computeDynamicsDerivatives(model, data, states.col(k), inputs.col(k));
+      Eigen::Map<Matrix>(rows.col(k).data(), nd, nx) = data.A.middleRows(nq, nd);
+      Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nd, nu) = data.B.middleRows(nq, nd);
+    }
+  });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
   // The structural part, fixed: q' = qdot, q_kin'' = u.
+  computeDynamicsDerivatives(model, data_, states.col(0), inputs.col(0));
   A = data_.A;
   B = data_.B;
   buffer_.resize(nd * (nx + nu));
 }
+
+LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
+    : x(other.x), u(other.u), a(other.a), b(other.b), A(other.A), B(other.B), problem_(problem), iterate_(iterate),
+      cost_(problem), data_(*problem.model), cached_time_(std::numeric_limits<double>::quiet_NaN()),
+      linearization_table_(other.linearization_table_), newton_table_(other.newton_table_), buffer_(other.buffer_) {}
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
@@ -52,21 +89,64 @@ void LocalModel::at(double t) {
   cached_time_ = t;
 }
 
-void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate) {
-  const int nx = problem_.model->numState(), nu = problem_.model->numInput();
-  SplineBuilder table(nx * nx + nx * nu);
-  ModelData second(*problem_.model);
-  Vector packed(nx * nx + nx * nu), q(nx);
-  for (double t : problem_.grid) {
-    iterate_.x.evaluate(t, x);
-    iterate_.u.evaluate(t, u);
-    costate.evaluate(t, q);
-    computeDynamicsSecondDerivatives(*problem_.model, second, x, u, q);
-    packed.head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);
-    packed.tail(nx * nu) = Eigen::Map<const Vector>(second.hess_xu.data(), nx * nu);
-    table.add(t, packed);
+void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  out.noalias() = A.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
+  out.bottomRows(nq) += m.topRows(nq);
+}
+
+void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
+  out.noalias() = B.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
+  out += m.bottomRows(nu);
+}
+
+void LocalModel::multiplyA(const Vector& z, Vector& out) const {
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
+  out.resize(z.size());
+  out.head(nq) = z.tail(nq);
+  out.segment(nq, nd).noalias() = A.middleRows(nq, nd) * z;
+  out.tail(nu).setZero();
+}
+
+void LocalModel::multiplyB(const Vector& v, Vector& out) const {
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
+  out.resize(model.numState());
+  out.head(nq).setZero();
+  out.segment(nq, nd).noalias() = B.middleRows(nq, nd) * v;
+  out.tail(nu) = v;
+}
+
+void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate, double spacing, int threads) {
+  const Model& model = *problem_.model;
+  const int nx = model.numState(), nu = model.numInput();
+  // Table times: the grid thinned to `spacing`, always with both ends.
+  std::vector<double> times;
+  for (double t : problem_.grid)
+    if (times.empty() || t - times.back() >= spacing - 1e-12) times.push_back(t);
+  if (times.back() < problem_.end_time) times.push_back(problem_.end_time);
+  const int count = static_cast<int>(times.size());
+  // Inputs gathered first (the trajectories' segment caches are not thread-safe).
+  Matrix states(nx, count), inputs(nu, count), costates(nx, count);
+  for (int k = 0; k < count; ++k) {
+    iterate_.x.evaluate(times[k], states.col(k));
+    iterate_.u.evaluate(times[k], inputs.col(k));
+    costate.evaluate(times[k], costates.col(k));
   }
-  newton_table_ = table.build();
+  Matrix table(nx * nx + nx * nu, count);
+  parallelFor(count, threads, [&](int first, int stride) {
+    ModelData second(model);
+    for (int k = first; k < count; k += stride) {
+      computeDynamicsSecondDerivatives(model, second, states.col(k), inputs.col(k), costates.col(k));
+      table.col(k).head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);
+      table.col(k).tail(nx * nu) = Eigen::Map<const Vector>(second.hess_xu.data(), nx * nu);
+    }
+  });
+  newton_table_ = CubicSpline(std::move(times), std::move(table));
   cached_time_ = std::numeric_limits<double>::quiet_NaN();
 }
 
@@ -116,6 +196,26 @@ LqOutcome outcomeOf(const IntegrationOutcome& run, const char* what) {
   return out;
 }
 
+/// Jacobian of a Riccati right-hand side with respect to packed P: the Lyapunov
+/// operator E -> -(Acl' E + E Acl), one column per packed entry (k, l), k <= l, with
+/// E = e_k e_l' + e_l e_k' (k < l) or e_k e_k'. Also (if bv is given) the affine
+/// term's block E -> E bv, in the rows below. O(n^4): for small systems only.
+void riccatiJacobian(const Matrix& acl, const Vector* bv, Eigen::Ref<Matrix> jac) {
+  const int n = static_cast<int>(acl.rows()), np = packedSize(n);
+  Matrix g(n, n), e(n, n);
+  Vector column(np);
+  int col = 0;
+  for (int l = 0; l < n; ++l)
+    for (int k = 0; k <= l; ++k, ++col) {
+      e.setZero();
+      e(k, l) = e(l, k) = 1.0;
+      g.noalias() = acl.transpose() * e;
+      packSymmetric(-(g + g.transpose()), column);
+      jac.col(col).head(np) = column;
+      if (bv) jac.col(col).segment(np, n) = e * *bv;
+    }
+}
+
 // -Pr' = A'Pr + Pr A - Pr B Rr^-1 B' Pr + Qr
 class RegulatorRiccati : public OdeSystem {
  public:
@@ -130,13 +230,24 @@ class RegulatorRiccati : public OdeSystem {
   bool rhs(double t, const Vector& y, Vector& ydot) override {
     local_.at(t);
     unpackSymmetric(y, p_);
-    const Matrix bp = local_.B.transpose() * p_;
-    pdot_.noalias() = -(local_.A.transpose() * p_);
-    pdot_ += pdot_.transpose().eval();
-    pdot_.noalias() += bp.transpose() * r_inv_.asDiagonal() * bp;
+    local_.multiplyATranspose(p_, ap_);
+    local_.multiplyBTranspose(p_, bp_);
+    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    pdot_.noalias() = bp_.transpose() * rbp_;
+    pdot_ -= ap_;
+    pdot_ -= ap_.transpose();
     pdot_ -= q_;
     ydot.resize(dimension());
     packSymmetric(pdot_, ydot);
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector& y, Eigen::Ref<Matrix> jac) override {
+    local_.at(t);
+    unpackSymmetric(y, p_);
+    local_.multiplyBTranspose(p_, bp_);
+    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    riccatiJacobian(local_.A - local_.B * rbp_, nullptr, jac);
     return true;
   }
   void onStep(double t, const Vector& y, bool on_grid) override {
@@ -151,7 +262,7 @@ class RegulatorRiccati : public OdeSystem {
  private:
   LocalModel& local_;
   int n_;
-  Matrix q_, p_, pdot_;
+  Matrix q_, p_, pdot_, ap_, bp_, rbp_;
   Vector r_inv_;
 };
 
@@ -163,7 +274,11 @@ class ProjectedCostate : public OdeSystem {
   bool rhs(double t, const Vector& y, Vector& ydot) override {
     local_.at(t);
     gain_.evaluate(t, k_);
-    ydot = -((local_.A - local_.B * k_).transpose() * y + local_.a - k_.transpose() * local_.b);
+    local_.multiplyATranspose(y, aq_);
+    local_.multiplyBTranspose(y, bq_);
+    bq_ += local_.b;
+    ydot = -aq_ - local_.a;
+    ydot.noalias() += k_.transpose() * bq_;
     return true;
   }
   bool hasJacobian() const override { return true; }
@@ -177,7 +292,7 @@ class ProjectedCostate : public OdeSystem {
  private:
   LocalModel& local_;
   const FeedbackGain& gain_;
-  Matrix k_;
+  Matrix k_, aq_, bq_;
 };
 
 /// The descent LQ weights at t: Qo = 2Q (+ Newton term), So (Newton term or 0),
@@ -209,8 +324,12 @@ class DescentWeights {
   /// Ko and vo at the current time from the Riccati state y = (packed P, r).
   void gains(const Eigen::Ref<const Vector>& y, Matrix& ko, Vector& vo) {
     unpackSymmetric(y.head(packed()), p_);
-    ko = ro_inv_.asDiagonal() * (local_.B.transpose() * p_ + s_.transpose());
-    vo = ro_inv_.asDiagonal() * (local_.B.transpose() * y.tail(n_) + local_.b);
+    local_.multiplyBTranspose(p_, bp_);
+    bp_ += s_.transpose();
+    ko.noalias() = ro_inv_.asDiagonal() * bp_;
+    local_.multiplyBTranspose(y.tail(n_), br_);
+    br_ += local_.b;
+    vo.noalias() = ro_inv_.asDiagonal() * br_;
   }
   LocalModel& local() { return local_; }
   const Matrix& qo() const { return qo_; }
@@ -222,7 +341,7 @@ class DescentWeights {
   LocalModel& local_;
   bool newton_;
   int n_;
-  Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_;
+  Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_, bp_, br_;
   Vector ro_inv_;
 };
 
@@ -235,21 +354,39 @@ class DescentRiccati : public OdeSystem {
     w_.at(t);
     w_.gains(y, ko_, vo_);
     const LocalModel& l = w_.local();
-    pdot_.noalias() = -(l.A.transpose() * w_.p());
-    pdot_ += pdot_.transpose().eval();
-    pdot_.noalias() += ko_.transpose() * w_.ro() * ko_;
+    l.multiplyATranspose(w_.p(), ap_);
+    rko_.noalias() = w_.ro() * ko_;
+    pdot_.noalias() = ko_.transpose() * rko_;
+    pdot_ -= ap_;
+    pdot_ -= ap_.transpose();
     pdot_ -= w_.qo();
     ydot.resize(dimension());
     packSymmetric(pdot_, ydot.head(w_.packed()));
-    ydot.tail(n_) = -((l.A - l.B * ko_).transpose() * y.tail(n_) + l.a - ko_.transpose() * l.b);
+    // -r' = A'r + a - Ko' Ro vo   (Ro vo = B'r + b)
+    l.multiplyATranspose(y.tail(n_), ar_);
+    rvo_.noalias() = w_.ro() * vo_;
+    ydot.tail(n_) = -ar_ - l.a;
+    ydot.tail(n_).noalias() += ko_.transpose() * rvo_;
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector& y, Eigen::Ref<Matrix> jac) override {
+    w_.at(t);
+    w_.gains(y, ko_, vo_);
+    const LocalModel& l = w_.local();
+    const Matrix acl = l.A - l.B * ko_;
+    const Vector bv = l.B * vo_;
+    riccatiJacobian(acl, &bv, jac);
+    jac.rightCols(n_).setZero();
+    jac.bottomRightCorner(n_, n_) = -acl.transpose();
     return true;
   }
 
  private:
   DescentWeights& w_;
   int n_;
-  Matrix ko_, pdot_;
-  Vector vo_;
+  Matrix ko_, pdot_, ap_, rko_, ar_;
+  Vector vo_, rvo_;
 };
 
 // z' = A z + B v, v = -Ko z - vo with (Ko, vo) from the stored Riccati solution;
@@ -260,14 +397,20 @@ class DescentState : public OdeSystem {
       : v_out(weights.local().problem().model->numInput()), w_(weights), riccati_(riccati), y_(riccati.dimension()) {}
   int dimension() const override { return w_.local().problem().model->numState(); }
   void inputAt(double t, const Vector& z) {
-    w_.at(t);
-    riccati_.evaluate(t, y_);
-    w_.gains(y_, ko_, vo_);
-    v_ = -ko_ * z - vo_;
+    if (t != cached_time_) {  // rhs and quadrature share the gains at t
+      w_.at(t);
+      riccati_.evaluate(t, y_);
+      w_.gains(y_, ko_, vo_);
+      cached_time_ = t;
+    }
+    v_ = -vo_;
+    v_.noalias() -= ko_ * z;
   }
   bool rhs(double t, const Vector& z, Vector& zdot) override {
     inputAt(t, z);
-    zdot = w_.local().A * z + w_.local().B * v_;
+    w_.local().multiplyA(z, zdot);
+    w_.local().multiplyB(v_, bv_);
+    zdot += bv_;
     return true;
   }
   bool hasJacobian() const override { return true; }
@@ -300,8 +443,9 @@ class DescentState : public OdeSystem {
  private:
   DescentWeights& w_;
   const DenseTrajectory& riccati_;
-  Vector y_, vo_, v_;
+  Vector y_, vo_, v_, bv_;
   Matrix ko_;
+  double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
 
 }  // namespace
@@ -358,6 +502,7 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   // Forward: the direction and Dh . zeta.
   DescentState state(weights, riccati_solution);
   settings.blow_up_bound = options.state_integration.blow_up_bound;
+  settings.report_every_step = options.state_integration.report_every_step;
   run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
   out = outcomeOf(run, "descent direction");
   if (!out.ok) return out;

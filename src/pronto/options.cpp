@@ -40,7 +40,9 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"max_step", setter(s.max_step)},
             {"max_steps_per_second", setter(s.max_steps_per_second)},
             {"blow_up_bound", setter(s.blow_up_bound)},
-            {"stiff", setter(s.stiff)}},
+            {"stiff", setter(s.stiff)},
+            {"steps_end_on_grid", setter(s.steps_end_on_grid)},
+            {"report_every_step", setter(s.report_every_step)}},
            where);
 }
 }  // namespace
@@ -60,8 +62,12 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
+            {"newton_table_spacing", setter(o.newton_table_spacing)},
+            {"linearization_spacing", setter(o.linearization_spacing)},
+            {"threads", setter(o.threads)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
-            {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }}},
+            {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }},
+            {"output_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.output_integration, w); }}},
            where);
   if (o.steepest_metric != "cost" && o.steepest_metric != "identity")
     throw MorphError(where + ".steepest_metric: must be 'cost' or 'identity'");
@@ -69,6 +75,9 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.tolerance > 0)) throw MorphError(where + ".tolerance: must be > 0");
   if (!(o.armijo_beta > 0 && o.armijo_beta < 1)) throw MorphError(where + ".armijo_beta: must be in (0, 1)");
   if (!(o.armijo_alpha > 0 && o.armijo_alpha < 0.5)) throw MorphError(where + ".armijo_alpha: must be in (0, 0.5)");
+  if (!(o.linearization_spacing > 0)) throw MorphError(where + ".linearization_spacing: must be > 0");
+  if (!(o.newton_table_spacing > 0)) throw MorphError(where + ".newton_table_spacing: must be > 0");
+  if (o.threads < 1) throw MorphError(where + ".threads: must be >= 1");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");
 }

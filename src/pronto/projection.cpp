@@ -1,6 +1,7 @@
 #include "marionette_morph/pronto/projection.hpp"
 
 #include <algorithm>
+#include <limits>
 
 namespace marionette_morph {
 
@@ -14,11 +15,15 @@ class ClosedLoop : public OdeSystem {
   }
   int dimension() const override { return model_.numState(); }
   void inputAt(double t, const Vector& x) {
-    curve_.evaluate(t, alpha_, mu_);
+    if (t != cached_time_) {  // the curve and gain at t (rhs and quadrature share them)
+      curve_.evaluate(t, alpha_, mu_);
+      if (gain_) gain_->evaluate(t, k_);
+      cached_time_ = t;
+    }
     u_ = mu_;
     if (gain_) {
-      gain_->evaluate(t, k_);
-      u_.noalias() += k_ * (alpha_ - x);
+      error_ = alpha_ - x;
+      u_.noalias() += k_ * error_;
     }
   }
   bool rhs(double t, const Vector& x, Vector& xdot) override {
@@ -46,6 +51,7 @@ class ClosedLoop : public OdeSystem {
   bool project(double, Vector& x) override { return projectOntoConstraints(model_, x); }
   // u = mu + K (alpha - x) and its rate, recorded at every step.
   void onStep(double t, const Vector& x, bool) override {
+    cached_time_ = std::numeric_limits<double>::quiet_NaN();
     curve_.evaluate(t, alpha_, mu_, alpha_dot_, mu_dot_);
     u_ = mu_;
     u_dot_ = mu_dot_;
@@ -64,14 +70,15 @@ class ClosedLoop : public OdeSystem {
   const FeedbackGain* gain_;
   TrackingCost cost_;
   ModelData data_;
-  Vector alpha_, mu_, u_, alpha_dot_, mu_dot_, u_dot_;
+  Vector alpha_, mu_, u_, alpha_dot_, mu_dot_, u_dot_, error_;
   Matrix k_, k_dot_;
+  double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
 /// x' = f(x, u) with u linear between grid samples chosen by sampled feedback.
 class SampledTracking : public OdeSystem {
  public:
   SampledTracking(const MorphProblem& problem, const TrajectoryPair& target, const FeedbackGain& gain)
-      : u_out(problem.model->numInput()), problem_(problem), model_(*problem.model), target_(target), gain_(gain),
+      : u_out(problem.model->numInput(), DenseTrajectory::Interpolation::kLinear), problem_(problem), model_(*problem.model), target_(target), gain_(gain),
         cost_(problem), data_(model_) {}
   int dimension() const override { return model_.numState(); }
   double fraction(double t) const { return std::clamp((t - t_k_) / (t_next_ - t_k_), 0.0, 1.0); }
@@ -136,8 +143,10 @@ ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const Tr
                                            CvodesIntegrator& integrator) {
   ProjectionOutcome out;
   SampledTracking system(problem, target, gain);
+  IntegratorSettings settings = options.output_integration;
+  settings.steps_end_on_grid = true;  // the inputs' slope changes at every sample
   const IntegrationOutcome run = integrator.integrate(system, problem.start_time, problem.end_time, problem.initial_state,
-                                                      problem.grid, options.state_integration, &out.trajectory.x, nullptr);
+                                                      problem.grid, settings, &out.trajectory.x, nullptr);
   out.ok = run.ok();
   if (!out.ok) {
     out.message = "sampled-input projection: " + run.message;

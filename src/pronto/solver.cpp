@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
+#include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
 #include "marionette_morph/pronto/projection.hpp"
@@ -33,7 +35,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   using Clock = std::chrono::steady_clock;
   const auto start = Clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
-  CvodesIntegrator integrator;
+  CvodesIntegrator integrator, side_integrator;
   SolverResult result;
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
@@ -46,7 +48,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       SolverOptions slow = options_;
       slow.regulator_state_scale = options_.output_regulator_state_scale;
       slow.regulator_input_scale = options_.output_regulator_input_scale;
-      LocalModel local(problem_, result.trajectory);
+      LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
       FeedbackGain gain;
       const LqOutcome lq = solveRegulator(local, slow, integrator, gain, nullptr);
       ProjectionOutcome sampled;
@@ -91,9 +93,34 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       phase_start = now;
       return s;
     };
-    LocalModel local(problem_, result.trajectory);
+    LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+    const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
+                                                          result.history.back().method == DescentMethod::kNewton);
+    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready;
+    // A steepest-descent direction does not need the regulator: on two threads it is
+    // computed beside it, on copies of the problem and iterate (per-object caches).
+    DescentDirection steepest;
+    LqOutcome steepest_lq;
+    std::exception_ptr side_failure;
+    std::thread side;
+    MorphProblem side_problem;
+    TrajectoryPair side_iterate;
+    if (!try_newton && options_.threads >= 2) {
+      side_problem = problem_;
+      side_problem.desired = std::make_shared<DesiredTrajectory>(*problem_.desired);
+      side_iterate = result.trajectory;
+      side = std::thread([&, side_local = LocalModel(local, side_problem, side_iterate)]() mutable {
+        try {
+          steepest_lq = solveDescent(side_local, false, options_, side_integrator, steepest, cancel);
+        } catch (...) {
+          side_failure = std::current_exception();
+        }
+      });
+    }
     FeedbackGain regulator;
     LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
+    if (side.joinable()) side.join();
+    if (side_failure) std::rethrow_exception(side_failure);
     if (!lq.ok) {
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
       return finish(SolverStatus::kFailed, lq.message);
@@ -103,13 +130,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // 2. Descent direction: Newton when allowed, with fall-back.
     DescentDirection direction;
     bool have_direction = false;
-    const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
-                                                          result.history.back().method == DescentMethod::kNewton);
-    if (iteration >= options_.steepest_iterations && newton_ready) {
+    if (try_newton) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
       if (lq.ok) {
-        local.tabulateNewtonTerms(costate);
+        local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
         lq = solveDescent(local, true, options_, integrator, direction, cancel);
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
@@ -121,7 +146,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       }
     }
     if (!have_direction) {
-      lq = solveDescent(local, false, options_, integrator, direction, cancel);
+      if (side_iterate.x.empty()) {
+        lq = solveDescent(local, false, options_, integrator, direction, cancel);
+      } else {
+        lq = steepest_lq;
+        direction = std::move(steepest);
+      }
       if (!lq.ok) {
         if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
         return finish(SolverStatus::kFailed, lq.message);

@@ -11,8 +11,15 @@ namespace marionette_morph {
 
 class DenseTrajectory {
  public:
+  /// How values between knots are found: cubic Hermite (knot values and derivatives),
+  /// or linear between knot values (a piecewise-linear function, represented exactly;
+  /// the derivative is the segment's slope and the knot derivatives are ignored).
+  enum class Interpolation { kHermite, kLinear };
+
   DenseTrajectory() = default;
-  explicit DenseTrajectory(int dimension) : dimension_(dimension) {}
+  explicit DenseTrajectory(int dimension, Interpolation interpolation = Interpolation::kHermite)
+      : dimension_(dimension), interpolation_(interpolation) {}
+  Interpolation interpolation() const { return interpolation_; }
 
   int dimension() const { return dimension_; }
   int numKnots() const { return static_cast<int>(times_.size()); }
@@ -43,6 +50,7 @@ class DenseTrajectory {
   int segment(double t) const;
 
   int dimension_ = 0;
+  Interpolation interpolation_ = Interpolation::kHermite;
   std::vector<double> times_, values_, derivatives_;
   mutable int last_segment_ = 0;  // cache for monotone queries (not thread-shared)
 };

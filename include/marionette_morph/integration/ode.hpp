@@ -26,8 +26,10 @@ class OdeSystem {
   virtual bool hasProjection() const { return false; }
   /// Moves y onto the manifold in place; false if it cannot.
   virtual bool project(double /*t*/, Vector& /*y*/) { return true; }
-  /// Called at every accepted step (and at the initial time) with the solution there;
-  /// `on_grid` tells whether t is one of the grid times (steps end exactly on them).
+  /// Called at every accepted step or only at the grid times (see IntegratorSettings),
+  /// and at the initial time, with the solution there;
+  /// `on_grid` tells whether t is one of the grid times (every grid time is reported,
+  /// as a step end or interpolated).
   virtual void onStep(double /*t*/, const Vector& /*y*/, bool /*on_grid*/) {}
 };
 
@@ -43,6 +45,13 @@ struct IntegratorSettings {
   /// projection); false: Adams with fixed-point iteration (no linear algebra; for
   /// mildly stiff systems whose dimension makes dense LU factorizations costly).
   bool stiff = true;
+  /// true: every step ends on a grid time (for right-hand sides that change law
+  /// there); false: steps are as long as accuracy allows and the grid values come
+  /// from the integrator's interpolant (projected onto the manifold, if any).
+  bool steps_end_on_grid = false;
+  /// true: onStep and the record see every step and every grid time; false: only the
+  /// grid times (trajectories stored at the grid's resolution).
+  bool report_every_step = true;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };
@@ -57,8 +66,8 @@ struct IntegrationOutcome {
   bool ok() const { return status == IntegrationStatus::kSuccess; }
 };
 
-/// Integrates from t0 to t1 (backward if t1 < t0). Every step ends on the grid times
-/// between them (ascending list, may be empty), so stored knots include the grid.
+/// Integrates from t0 to t1 (backward if t1 < t0). The grid times between them
+/// (ascending list, may be empty) are reported to onStep and stored as knots.
 /// If `record` is given it receives (t, y, y') at every step, in increasing time.
 /// A set `cancel` flag stops the integration at the next step.
 class CvodesIntegrator {

@@ -9,12 +9,17 @@
 #pragma once
 
 #include <atomic>
+#include <functional>
 
 #include "marionette_morph/integration/ode.hpp"
 #include "marionette_morph/pronto/options.hpp"
 #include "marionette_morph/pronto/problem.hpp"
 
 namespace marionette_morph {
+
+/// Runs work(first, stride) on `threads` threads (first = 0 .. threads-1, each taking
+/// the items first, first + stride, ... of `count`); rethrows a worker's exception.
+void parallelFor(int count, int threads, const std::function<void(int first, int stride)>& work);
 
 /// Linearization of the dynamics and of the cost along an iterate, at any time.
 /// A and B are computed exactly at the iterate's knots (at least `spacing` apart, and
@@ -23,15 +28,27 @@ namespace marionette_morph {
 /// Optional Newton terms: the Hessians of costate' f, tabulated on the problem grid.
 class LocalModel {
  public:
-  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, double spacing = 5e-3);
+  /// Linearizes along `iterate` on `threads` threads, at knots about `spacing` (s) apart.
+  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads = 1, double spacing = 0.02);
+  /// The same linearization, bound to copies of its problem and iterate (for use on
+  /// another thread: evaluation caches are per object).
+  LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate);
 
   /// Sets x, u, A, B, a, b at time t.
   void at(double t);
   Vector x, u, a, b;
   Matrix A, B;
 
-  /// Tabulates the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu on the grid.
-  void tabulateNewtonTerms(const DenseTrajectory& costate);
+  /// Products with A and B at the current time (after at()), using their structure:
+  /// q' = qdot and q_kin'' = u are fixed, only the dynamic acceleration rows are dense.
+  void multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const;  ///< A' m
+  void multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const;  ///< B' m
+  void multiplyA(const Vector& z, Vector& out) const;                             ///< A z
+  void multiplyB(const Vector& v, Vector& out) const;                             ///< B v
+
+  /// Tabulates the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu at grid times
+  /// about `spacing` (s) apart (cubic spline in between), on `threads` threads.
+  void tabulateNewtonTerms(const DenseTrajectory& costate, double spacing, int threads);
   /// Newton terms at t (after tabulateNewtonTerms).
   void newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const;
 

@@ -20,6 +20,11 @@ struct SolverOptions {
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
   std::string steepest_metric = "cost";
+  /// Newton terms (second derivatives of the dynamics along the iterate) are computed
+  /// this far apart in time (s) and interpolated: they only shape the Newton model.
+  double newton_table_spacing = 0.05;
+  /// Threads for the parallel parts (the Newton terms); 1 = serial.
+  int threads = 2;
   /// Armijo: accept gamma when h(P(xi)) <= h + armijo_alpha gamma Dh . zeta.
   double armijo_alpha = 1e-4;
   double armijo_beta = 0.5;            ///< step shrink factor
@@ -28,7 +33,8 @@ struct SolverOptions {
   int max_line_search_trials = 30;
   /// Regulator (projection operator) weights, as multiples of the cost weights.
   double regulator_state_scale = 1.0;
-  double regulator_input_scale = 1e-2;
+  /// (A soft regulator: a stiff closed loop costs integrator steps everywhere.)
+  double regulator_input_scale = 10.0;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
@@ -41,8 +47,16 @@ struct SolverOptions {
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
   /// (A trial projection over its step budget counts as failed.)
-  IntegratorSettings state_integration{1e-8, 1e-10, 0.01, 20000, 1e4};
-  IntegratorSettings riccati_integration{1e-6, 1e-8, 0.01, 20000, 1e12};
+  /// The trajectories (iterates, descent directions) are stored at the grid's
+  /// resolution; the Riccati solutions at every step (their terminal boundary layers).
+  IntegratorSettings state_integration{1e-6, 1e-10, 0.01, 20000, 1e4, true, false, false};
+  IntegratorSettings riccati_integration{1e-6, 1e-6, 0.01, 20000, 1e12};
+  /// The result's final projection onto inputs linear between samples (once per
+  /// morph): tight, so re-integrating one sample lands on the next to ~1e-7 (1e-5 promised).
+  IntegratorSettings output_integration{1e-8, 1e-10, 0.01, 20000, 1e4, true, true, false};
+  /// The linearization A(t), B(t) is computed this far apart (s) along the iterate
+  /// (and at its knots if sparser) and interpolated by a cubic spline.
+  double linearization_spacing = 0.02;
 };
 
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an
