@@ -47,6 +47,7 @@ add_library(marionette_morph_core STATIC
   src/mapping/desired_trajectory.cpp
   src/mapping/source_map.cpp
   src/mapping/skeleton.cpp
+  src/mapping/smoothing.cpp
   src/io/csv.cpp
   src/io/bvh.cpp
   src/io/bvh_map.cpp

@@ -59,8 +59,18 @@ weights:
   terminal_scale: 1.0
 
 output_rate: 100
+# Motion capture differentiated twice turns marker noise into tens of m/s^2 of desired
+# string acceleration; a marionette cannot follow anything faster than this anyway.
+source_smoothing_hz: 5
 optimizer:
   max_iterations: 30
   # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
   # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
   riccati_integration: {stiff: false}
+  # Motion capture keeps the dynamics busy on short time scales: the linearization is
+  # tabulated every 5 ms (the default, 20 ms, suits smooth key-framed motion like the
+  # arm's). The iterates are stored at the 100 Hz grid; that representation limits how
+  # far Dh.zeta can be driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
+  # puppet's convergence tolerance is 1e-5 of the cost.
+  linearization_spacing: 0.005
+  tolerance: 1.0e-5

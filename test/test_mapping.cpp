@@ -5,6 +5,7 @@
 #include <cstdlib>
 
 #include "marionette_morph/io/model_file.hpp"
+#include "marionette_morph/mapping/smoothing.hpp"
 
 #include <cmath>
 #include <fstream>
@@ -86,6 +87,35 @@ TEST(DesiredTrajectory, AnySampleRateGivesTheSameMotion) {
   EXPECT_LT(worst, 2e-3);
   EXPECT_DOUBLE_EQ(coarse.end_time, 10.0);
   EXPECT_EQ(coarse.grid.size(), 1001u);  // results at 100 Hz whatever the source rate
+}
+
+TEST(Smoothing, KeepsSlowMotionAndLinesRemovesFastNoise) {
+  // 120 Hz, as the CMU recordings; a second copy with uneven sampling (dropped-frame
+  // jitter) for the line, which local-linear smoothing keeps exactly, ends included.
+  std::vector<double> t, uneven;
+  for (int k = 0; k < 600; ++k) {
+    t.push_back(k / 120.0);
+    uneven.push_back(k / 120.0 + (k % 7 == 3 ? 0.002 : 0.0));
+  }
+  Matrix v(t.size(), 2), line(t.size(), 1);
+  for (size_t k = 0; k < t.size(); ++k) {
+    v(k, 0) = std::sin(2 * M_PI * 0.5 * t[k]);   // 0.5 Hz: passes
+    v(k, 1) = std::sin(2 * M_PI * 40.0 * t[k]);  // 40 Hz: removed
+    line(k, 0) = 0.3 + 2.0 * uneven[k];
+  }
+  const Matrix s = smoothSamples(t, v, 5.0);
+  const Matrix l = smoothSamples(uneven, line, 5.0);
+  double slow = 0, fast = 0;
+  for (size_t k = 0; k < t.size(); ++k) {
+    if (t[k] < 0.2 || t[k] > t.back() - 0.2) continue;  // one-sided kernels near the ends
+    slow = std::max(slow, std::abs(s(k, 0) - v(k, 0)));
+    fast = std::max(fast, std::abs(s(k, 1)));
+  }
+  EXPECT_LT((l - line).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT(slow, 0.01);
+  EXPECT_LT(fast, 0.02);
+  EXPECT_THROW(smoothSamples(t, v, 0.0), MorphError);
+  EXPECT_THROW(smoothSamples(t, v, -1.0), MorphError);
 }
 
 TEST(Map, UnknownTargetsAndSourcesAreNamed) {

@@ -117,7 +117,10 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
   }
   data.kkt_lu.compute(data.kkt);
   const auto pivots = data.kkt_lu.matrixLU().diagonal().cwiseAbs();
-  if (!(pivots.minCoeff() > 1e-12 * pivots.maxCoeff()) || !(data.kkt_lu.rcond() > 1e-13)) {
+  // Singular: a vanishing pivot, or (only estimated when the pivots are uneven, as the
+  // estimate costs as much as the factorization) a vanishing reciprocal condition.
+  const double pivot_ratio = pivots.minCoeff() / pivots.maxCoeff();
+  if (!(pivot_ratio > 1e-12) || (pivot_ratio < 1e-6 && !(data.kkt_lu.rcond() > 1e-13))) {
     throw MorphError("model '" + model.name() +
                      "': the string constraints are singular at this configuration (a string "
                      "cannot act on the joints, e.g. a straight arm under a vertical string)");

@@ -24,7 +24,6 @@ struct CvodesIntegrator::Impl {
   std::string last_error;    // from our callbacks: the root cause
   std::string solver_error;  // from CVODES' error handler
   long rhs_evaluations = 0;
-  std::vector<double> knot_t, knot_y, knot_d;  // the record's knots, in integration order
 };
 
 namespace {
@@ -221,14 +220,9 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
 
   Vector y_now = y0;
   system.onStep(t0, y_now, true);
-  // Knots in integration order; a backward run is reversed into the record at the end.
-  // (Buffers kept by the integrator: their capacity is reused run after run.)
-  std::vector<double>& knot_t = impl.knot_t;
-  std::vector<double>& knot_y = impl.knot_y;
-  std::vector<double>& knot_d = impl.knot_d;
-  knot_t.clear();
-  knot_y.clear();
-  knot_d.clear();
+  // Knots in integration order (a backward run's are reversed in place at the end),
+  // then handed to the record without a copy.
+  std::vector<double> knot_t, knot_y, knot_d;
   auto keep = [&](double tk, const Vector& yk, const Eigen::Ref<const Vector>& dk) {
     knot_t.push_back(tk);
     knot_y.insert(knot_y.end(), yk.data(), yk.data() + n);
@@ -285,12 +279,15 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     }
   }
   if (record) {
-    record->reserve(static_cast<int>(knot_t.size()));
-    for (size_t i = 0; i < knot_t.size(); ++i) {
-      const size_t k = direction > 0 ? i : knot_t.size() - 1 - i;
-      record->append(knot_t[k], Eigen::Map<const Vector>(knot_y.data() + k * n, n),
-                     Eigen::Map<const Vector>(knot_d.data() + k * n, n));
+    if (direction < 0) {
+      const size_t count = knot_t.size();
+      std::reverse(knot_t.begin(), knot_t.end());
+      for (size_t i = 0, j = count - 1; i < j; ++i, --j) {
+        std::swap_ranges(knot_y.begin() + i * n, knot_y.begin() + (i + 1) * n, knot_y.begin() + j * n);
+        std::swap_ranges(knot_d.begin() + i * n, knot_d.begin() + (i + 1) * n, knot_d.begin() + j * n);
+      }
     }
+    record->assign(std::move(knot_t), std::move(knot_y), std::move(knot_d));
   }
   out.final_state = y_now;
   if (nq > 0) {

@@ -20,6 +20,19 @@ void DenseTrajectory::reserve(int knots) {
   derivatives_.reserve(static_cast<size_t>(knots) * dimension_);
 }
 
+void DenseTrajectory::assign(std::vector<double>&& times, std::vector<double>&& values,
+                             std::vector<double>&& derivatives) {
+  const size_t n = static_cast<size_t>(dimension_);
+  if (values.size() != times.size() * n || derivatives.size() != times.size() * n)
+    throw MorphError("DenseTrajectory: one value and one derivative per knot and dimension are needed");
+  for (size_t k = 1; k < times.size(); ++k)
+    if (!(times[k] > times[k - 1])) throw MorphError("DenseTrajectory: knot times must increase");
+  times_ = std::move(times);
+  values_ = std::move(values);
+  derivatives_ = std::move(derivatives);
+  last_segment_ = 0;
+}
+
 void DenseTrajectory::append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot) {
   if (!times_.empty() && t <= times_.back()) {
     if (t < times_.back()) throw MorphError("DenseTrajectory: knot times must increase");

@@ -10,6 +10,7 @@
 #include "marionette_morph/io/bvh_map.hpp"
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/model_file.hpp"
+#include "marionette_morph/mapping/smoothing.hpp"
 #include "../yaml_file.hpp"
 
 namespace marionette_morph {
@@ -121,6 +122,9 @@ MorphConfig configFromYaml(const std::string& model_name, const YAML::Node& root
     if (w["terminal_scale"]) config.weights.terminal *= w["terminal_scale"].as<double>();
     if (root["output_rate"]) config.output_rate = root["output_rate"].as<double>();
     if (!(config.output_rate > 0 && std::isfinite(config.output_rate))) throw MorphError(path + ": output_rate must be > 0");
+    if (root["source_smoothing_hz"]) config.source_smoothing_hz = root["source_smoothing_hz"].as<double>();
+    if (!(config.source_smoothing_hz >= 0 && std::isfinite(config.source_smoothing_hz)))
+      throw MorphError(path + ": source_smoothing_hz must be >= 0 (0: no smoothing)");
     if (root["optimizer"]) applyOptions(root["optimizer"], config.options, path + ": optimizer");
   } catch (const YAML::Exception& e) {
     throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
@@ -210,7 +214,8 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
 
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
   const Model& model = *config.model;
-  const Matrix configurations = mapConfigurations(model, config.map, motion);
+  const Matrix configurations =
+      mapConfigurations(model, config.map, config.source_smoothing_hz > 0 ? smoothSourceMotion(motion, config.source_smoothing_hz) : motion);
   MorphProblem problem;
   problem.model = config.model;
   problem.desired = std::make_shared<const DesiredTrajectory>(model, motion.times, configurations);

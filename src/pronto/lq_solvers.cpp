@@ -463,6 +463,7 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   const IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
                                                       y_end, pb.grid, options.riccati_integration, nullptr, cancel);
   LqOutcome out = outcomeOf(run, "regulator Riccati");
+  out.riccati_steps = run.steps;
   if (!out.ok) return out;
   gain = FeedbackGain(pb.model->numInput(), n, system.gains_.build());
   return out;
@@ -480,7 +481,7 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
 }
 
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
-                       DescentDirection& direction, const std::atomic<bool>* cancel) {
+                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps) {
   const MorphProblem& pb = local.problem();
   const int n = pb.model->numState();
   local.at(pb.end_time);
@@ -494,10 +495,14 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   y_end.tail(n) = r_end;
   IntegratorSettings settings = options.riccati_integration;
   settings.blow_up_bound = options.riccati_bound;
+  if (max_riccati_steps > 0)  // the integrator's budget: per second, plus the grid's stops
+    settings.max_steps_per_second = std::max(1.0, (max_riccati_steps - static_cast<double>(pb.grid.size())) /
+                                                      (pb.end_time - pb.start_time));
   DenseTrajectory riccati_solution;
   IntegrationOutcome run =
       integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings, &riccati_solution, cancel);
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
+  out.riccati_steps = run.steps;
   if (!out.ok) return out;
   // Forward: the direction and Dh . zeta.
   DescentState state(weights, riccati_solution);

@@ -62,6 +62,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
+            {"newton_riccati_step_factor", setter(o.newton_riccati_step_factor)},
             {"newton_table_spacing", setter(o.newton_table_spacing)},
             {"linearization_spacing", setter(o.linearization_spacing)},
             {"threads", setter(o.threads)},

@@ -73,6 +73,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   result.trajectory = current.trajectory;
   result.cost = current.cost;
 
+  int newton_not_before = 0, newton_wait = 1;
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
     report.iteration = iteration;
@@ -96,7 +97,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
-    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready;
+    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready && iteration >= newton_not_before;
     // A steepest-descent direction does not need the regulator: on two threads it is
     // computed beside it, on copies of the problem and iterate (per-object caches).
     DescentDirection steepest;
@@ -119,6 +120,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     }
     FeedbackGain regulator;
     LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
+    const long regulator_steps = lq.riccati_steps;
     if (side.joinable()) side.join();
     if (side_failure) std::rethrow_exception(side_failure);
     if (!lq.ok) {
@@ -135,7 +137,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
       if (lq.ok) {
         local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
-        lq = solveDescent(local, true, options_, integrator, direction, cancel);
+        lq = solveDescent(local, true, options_, integrator, direction, cancel,
+                          static_cast<long>(options_.newton_riccati_step_factor * regulator_steps));
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
       if (lq.ok && direction.descent < 0.0) {
@@ -143,6 +146,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         report.method = DescentMethod::kNewton;
       } else {
         report.note = lq.ok ? "Newton direction was not a descent direction" : lq.message;
+        // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations before
+        // the next one (the Newton model is not positive definite this far out).
+        newton_not_before = iteration + 1 + newton_wait;
+        newton_wait *= 2;
       }
     }
     if (!have_direction) {

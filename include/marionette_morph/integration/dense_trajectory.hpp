@@ -30,6 +30,9 @@ class DenseTrajectory {
 
   void clear() { times_.clear(); values_.clear(); derivatives_.clear(); }
   void reserve(int knots);
+  /// Takes over knots built elsewhere (times strictly increasing; values and
+  /// derivatives knot after knot): no copy.
+  void assign(std::vector<double>&& times, std::vector<double>&& values, std::vector<double>&& derivatives);
   /// Appends a knot; t must exceed the last knot time (a knot at the same time
   /// replaces the last one).
   void append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot);

@@ -25,6 +25,9 @@ struct MorphConfig {
   CostWeights weights;
   SolverOptions options;
   double output_rate = 100.0;  ///< Hz: the knot grid and the result samples
+  /// Hz: the source's joint values are low-pass filtered (zero phase, see
+  /// smoothSamples) at this cutoff before the map; 0: taken as they are.
+  double source_smoothing_hz = 0.0;
 
   /// Makes the map called `name` the one in use ("" keeps the default); throws
   /// MorphError naming the known maps.

@@ -85,6 +85,7 @@ struct LqOutcome {
   bool ok = false;
   bool cancelled = false;
   std::string message;
+  long riccati_steps = 0;  ///< integrator steps of the (backward) Riccati pass
 };
 
 /// Regulator Riccati -Pr' = A'Pr + Pr A - Pr B Rr^-1 B' Pr + Qr, Pr(T) = Qr, with
@@ -104,9 +105,11 @@ struct DescentDirection {
   DenseTrajectory z, v;
   double descent = 0.0;  ///< Dh . zeta
 };
+/// `max_riccati_steps` > 0 caps the Riccati pass's steps (a Newton model that is not
+/// positive definite shows as a Riccati that stiffens on its way to a conjugate point).
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options,
                        CvodesIntegrator& integrator, DescentDirection& direction,
-                       const std::atomic<bool>* cancel);
+                       const std::atomic<bool>* cancel, long max_riccati_steps = 0);
 
 /// Packs the upper triangle of a symmetric matrix (column by column) and back.
 void packSymmetric(const Matrix& p, Eigen::Ref<Vector> packed);

@@ -44,6 +44,9 @@ struct SolverOptions {
   /// A descent Riccati solution larger than this (max abs entry) is a conjugate-point
   /// escape: the Newton model is not positive definite, fall back.
   double riccati_bound = 1e9;
+  /// A Newton descent Riccati may take at most this many times the regulator Riccati's
+  /// steps: one that stiffens on its way to a conjugate point fails early and cheaply.
+  double newton_riccati_step_factor = 3.0;
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
   /// (A trial projection over its step budget counts as failed.)
@@ -52,8 +55,8 @@ struct SolverOptions {
   IntegratorSettings state_integration{1e-6, 1e-10, 0.01, 20000, 1e4, true, false, false};
   IntegratorSettings riccati_integration{1e-6, 1e-6, 0.01, 20000, 1e12};
   /// The result's final projection onto inputs linear between samples (once per
-  /// morph): tight, so re-integrating one sample lands on the next to ~1e-7 (1e-5 promised).
-  IntegratorSettings output_integration{1e-8, 1e-10, 0.01, 20000, 1e4, true, true, false};
+  /// morph): tight, so re-integrating one sample lands on the next to ~1e-6 (1e-5 promised).
+  IntegratorSettings output_integration{1e-7, 1e-9, 0.01, 20000, 1e4, true, true, false};
   /// The linearization A(t), B(t) is computed this far apart (s) along the iterate
   /// (and at its knots if sparser) and interpolated by a cubic spline.
   double linearization_spacing = 0.02;
