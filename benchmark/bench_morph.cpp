@@ -42,8 +42,9 @@ void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMo
     result = solver.solve(initial);
     state.SetIterationTime(result.wall_time_s);
   }
-  double regulator = 0, direction = 0, line_search = 0;
+  double linearization = 0, regulator = 0, direction = 0, line_search = 0;
   for (const IterationReport& r : result.history) {
+    linearization += r.linearization_s;
     regulator += r.regulator_s;
     direction += r.direction_s;
     line_search += r.line_search_s;
@@ -54,7 +55,9 @@ void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMo
   state.counters["converged"] = result.converged();
   state.counters["cost"] = result.cost;
   state.counters["wall_s"] = result.wall_time_s;
-  state.counters["regulator_s_per_it"] = regulator / n;      // linearization tables + regulator Riccati
+  state.counters["threads"] = config.options.threads;
+  state.counters["linearization_s_per_it"] = linearization / n;  // A(t), B(t) tables
+  state.counters["regulator_s_per_it"] = regulator / n;      // regulator Riccati (+ steepest direction beside it)
   state.counters["direction_s_per_it"] = direction / n;      // costate, Newton terms, descent Riccati
   state.counters["line_search_s_per_it"] = line_search / n;  // projections of the Armijo trials
 }
@@ -63,6 +66,14 @@ void BM_WavingMorph(benchmark::State& state) {
   runMorph(state, loadMorphConfig("paper_arm"), repeated(static_cast<int>(state.range(0))));
 }
 BENCHMARK(BM_WavingMorph)->Arg(1)->Arg(2)->Arg(4)->Arg(8)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+
+/// The 10 s waving morph on one core (threads: 1), as the first issue's target asks.
+void BM_WavingMorphOneCore(benchmark::State& state) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  config.options.threads = 1;
+  runMorph(state, config, repeated(1));
+}
+BENCHMARK(BM_WavingMorphOneCore)->UseManualTime()->Iterations(3)->Unit(benchmark::kSecond);
 
 /// The puppet (80 states, 18 inputs) morphed from a window of the CMU recording: a
 /// window of state.range(0) / 100 s starting 1 s in (BM_PuppetMorph/25 = 0.25 s). The

@@ -66,7 +66,9 @@ optimizer:
   max_iterations: 30
   # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
   # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
-  riccati_integration: {stiff: false}
+  # Their steps are set by accuracy: 1e-4 halves them (0.5 s window: same iterations,
+  # same cost to 1e-5 as with 1e-6).
+  riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
   # tabulated every 5 ms (the default, 20 ms, suits smooth key-framed motion like the
   # arm's). The iterates are stored at the 100 Hz grid; that representation limits how
@@ -74,3 +76,6 @@ optimizer:
   # puppet's convergence tolerance is 1e-5 of the cost.
   linearization_spacing: 0.005
   tolerance: 1.0e-5
+  # The puppet's states and costs are far from zero: an absolute tolerance of 1e-8 (the
+  # default 1e-10 serves tiny arm costs) saves a third of the projections' steps.
+  state_integration: {absolute_tolerance: 1.0e-8}

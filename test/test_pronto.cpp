@@ -194,6 +194,30 @@ TEST(Projection, ProjectingAnAdmissibleTrajectoryReturnsIt) {
   }
 }
 
+TEST(Newton, TermsAreTabulatedAlongTheIterate) {
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.max_iterations = 3;  // a few steps away from rest: non-zero costate and terms
+  ProntoSolver solver(w.problem, options);
+  const SolverResult some = solver.solve(w.initial);
+  CvodesIntegrator integrator;
+  LocalModel local(w.problem, some.trajectory);
+  FeedbackGain regulator;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+  DenseTrajectory costate;
+  ASSERT_TRUE(solveCostate(local, regulator, options, integrator, costate, nullptr).ok);
+  local.tabulateNewtonTerms(costate, 0.05, 2);
+  // At a table time the terms are the model's own second derivatives along the iterate.
+  const double t = 3.0;
+  Matrix hxx, hxu;
+  local.newtonTerms(t, hxx, hxu);
+  ModelData data(*w.problem.model);
+  computeDynamicsSecondDerivatives(*w.problem.model, data, some.trajectory.x(t), some.trajectory.u(t), costate(t));
+  ASSERT_GT(data.hess_xx.norm(), 1e-6);
+  EXPECT_LT((hxx - data.hess_xx).norm(), 1e-9 * data.hess_xx.norm());
+  EXPECT_LT((hxu - data.hess_xu).norm(), 1e-9 * (1.0 + data.hess_xu.norm()));
+}
+
 TEST(Regulator, FeedbackStabilizesAPerturbedArm) {
   WavingMorph w;
   CvodesIntegrator integrator;

@@ -83,9 +83,9 @@ int main(int argc, char** argv) {
     IterationCallback progress;
     if (!args.quiet)
       progress = [](const IterationReport& r) {
-        std::fprintf(stderr, "iter %2d  cost %.6g  Dh.zeta %.3e  %-8s  step %.4g  (%.3f s: reg %.3f dir %.3f ls %.3f)%s%s\n",
-                     r.iteration, r.cost, r.descent, toString(r.method), r.step, r.elapsed_s, r.regulator_s,
-                     r.direction_s, r.line_search_s, r.note.empty() ? "" : "  note: ", r.note.c_str());
+        std::fprintf(stderr, "iter %2d  cost %.6g  Dh.zeta %.3e  %-8s  step %.4g  (%.3f s: lin %.3f reg %.3f dir %.3f ls %.3f)%s%s\n",
+                     r.iteration, r.cost, r.descent, toString(r.method), r.step, r.elapsed_s, r.linearization_s,
+                     r.regulator_s, r.direction_s, r.line_search_s, r.note.empty() ? "" : "  note: ", r.note.c_str());
       };
     const SolverResult result = solver.solve(initial, progress);
     if (result.status == SolverStatus::kFailed && result.history.empty())

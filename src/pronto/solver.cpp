@@ -95,6 +95,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       return s;
     };
     LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+    report.linearization_s = lap();
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
     const bool try_newton = iteration >= options_.steepest_iterations && newton_ready && iteration >= newton_not_before;

@@ -40,7 +40,8 @@ struct IterationReport {
   double elapsed_s = 0.0;  ///< since solve() started
   std::string note;        ///< why Newton fell back, if it did
   // Wall time of this iteration's parts (s).
-  double regulator_s = 0.0;    ///< linearization + regulator Riccati
+  double linearization_s = 0.0;  ///< the linearization table along the iterate
+  double regulator_s = 0.0;    ///< regulator Riccati (and, beside it, a steepest direction)
   double direction_s = 0.0;    ///< costate, Newton terms, descent Riccati, direction
   double line_search_s = 0.0;  ///< Armijo trials (projections)
 };
