@@ -96,7 +96,8 @@ const bool kFullPuppet = [] {
   return true;
 }();
 
-/// From setting the cancel flag to solve() returning (the 0.2 s target).
+/// From setting the cancel flag to solve() returning (the 0.2 s target), the flag set
+/// 0.3, 0.4, ..., 0.7 s into the 10 s arm morph (mid-optimization to its final resampling).
 void BM_CancelLatency(benchmark::State& state) {
   const MorphConfig config = loadMorphConfig("paper_arm");
   const MorphProblem problem = buildMorphProblem(config, repeated(1));
@@ -108,7 +109,7 @@ void BM_CancelLatency(benchmark::State& state) {
     ProntoSolver solver(problem, config.options);
     std::chrono::steady_clock::time_point requested;
     std::thread canceller([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(700));
+      std::this_thread::sleep_for(std::chrono::milliseconds(300 + 100 * state.iterations()));
       requested = std::chrono::steady_clock::now();
       cancel = true;
     });

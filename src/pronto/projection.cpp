@@ -140,14 +140,15 @@ class SampledTracking : public OdeSystem {
 
 ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const TrajectoryPair& target,
                                            const FeedbackGain& gain, const SolverOptions& options,
-                                           CvodesIntegrator& integrator) {
+                                           CvodesIntegrator& integrator, const std::atomic<bool>* cancel) {
   ProjectionOutcome out;
   SampledTracking system(problem, target, gain);
   IntegratorSettings settings = options.output_integration;
   settings.steps_end_on_grid = true;  // the inputs' slope changes at every sample
   const IntegrationOutcome run = integrator.integrate(system, problem.start_time, problem.end_time, problem.initial_state,
-                                                      problem.grid, settings, &out.trajectory.x, nullptr);
+                                                      problem.grid, settings, &out.trajectory.x, cancel);
   out.ok = run.ok();
+  out.cancelled = run.status == IntegrationStatus::kCancelled;
   if (!out.ok) {
     out.message = "sampled-input projection: " + run.message;
     return out;

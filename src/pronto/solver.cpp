@@ -37,12 +37,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   CvodesIntegrator integrator, side_integrator;
   SolverResult result;
+  const char* const kPromptStop = " (prompt stop: the inputs are the optimizer's continuous ones, not resampled)";
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
     result.message = message;
     result.continuous_cost = result.cost;
     if (status == SolverStatus::kCancelled && !result.trajectory.x.empty()) {
-      result.message += " (prompt stop: the inputs are the optimizer's continuous ones, not resampled)";
+      result.message += kPromptStop;
     } else if (!result.trajectory.x.empty()) {
       // Report with inputs linear between the samples, as the results are read.
       SolverOptions slow = options_;
@@ -50,10 +51,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       slow.regulator_input_scale = options_.output_regulator_input_scale;
       LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
       FeedbackGain gain;
-      const LqOutcome lq = solveRegulator(local, slow, integrator, gain, nullptr);
+      // Cancellable too: a cancel here returns the continuous iterate at once.
+      const LqOutcome lq = solveRegulator(local, slow, integrator, gain, cancel);
       ProjectionOutcome sampled;
-      if (lq.ok) sampled = projectOntoSampledInputs(problem_, result.trajectory, gain, options_, integrator);
-      if (lq.ok && sampled.ok) {
+      if (lq.ok) sampled = projectOntoSampledInputs(problem_, result.trajectory, gain, options_, integrator, cancel);
+      if (lq.cancelled || sampled.cancelled) {
+        result.status = SolverStatus::kCancelled;
+        result.message = "cancelled while resampling the result (" + message + ")" + kPromptStop;
+      } else if (lq.ok && sampled.ok) {
         result.trajectory = std::move(sampled.trajectory);
         result.cost = sampled.cost;
       } else {

@@ -33,6 +33,6 @@ ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const
 /// gain must be slow against the sample rate (see SolverOptions::output_regulator_*).
 ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const TrajectoryPair& target,
                                            const FeedbackGain& gain, const SolverOptions& options,
-                                           CvodesIntegrator& integrator);
+                                           CvodesIntegrator& integrator, const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace marionette_morph
