@@ -147,7 +147,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                           static_cast<long>(options_.newton_riccati_step_factor * regulator_steps));
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
-      if (lq.ok && direction.descent < 0.0) {
+      // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
+      // round-off): that is convergence, not a failed direction.
+      const bool within_tolerance = std::abs(direction.descent) <= options_.tolerance * std::max(result.cost, 1e-300);
+      if (lq.ok && (direction.descent < 0.0 || within_tolerance)) {
         have_direction = true;
         report.method = DescentMethod::kNewton;
       } else {

@@ -143,7 +143,9 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
       EXPECT_GE(feedback.items[i].elapsed, feedback.items[i - 1].elapsed);
     }
   }
-  EXPECT_EQ(feedback.items.back().method, "newton");
+  std::string methods;
+  for (const auto& f : feedback.items) methods += f.method + " ";
+  EXPECT_EQ(feedback.items.back().method, "newton") << "methods per iteration: " << methods;
   // The strings pull everywhere on this motion.
   for (const auto& p : result->strings.points) ASSERT_GT(p.strings[0].tension, 0.0);
 
