@@ -79,3 +79,6 @@ optimizer:
   # The puppet's states and costs are far from zero: an absolute tolerance of 1e-8 (the
   # default 1e-10 serves tiny arm costs) saves a third of the projections' steps.
   state_integration: {absolute_tolerance: 1.0e-8}
+  # A firmer projection than the default (input weight x10): on the 10 s CMU window the
+  # steepest iterations take longer steps (cost 1569 after 5 iterations against 3409).
+  regulator_input_scale: 1.0
