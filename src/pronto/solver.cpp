@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <limits>
 #include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
@@ -79,6 +80,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   result.cost = current.cost;
 
   int newton_not_before = 0, newton_wait = 1;
+  double newton_retry_below = std::numeric_limits<double>::infinity();
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
     report.iteration = iteration;
@@ -103,7 +105,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.linearization_s = lap();
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
-    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready && iteration >= newton_not_before;
+    // After a failed attempt: wait, and try again only once Dh.zeta has come down.
+    const bool newton_due = iteration >= newton_not_before &&
+                            (result.history.empty() || std::abs(result.history.back().descent) < newton_retry_below);
+    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready && newton_due;
     // A steepest-descent direction does not need the regulator: on two threads it is
     // computed beside it, on copies of the problem and iterate (per-object caches).
     DescentDirection steepest;
@@ -155,10 +160,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         report.method = DescentMethod::kNewton;
       } else {
         report.note = lq.ok ? "Newton direction was not a descent direction" : lq.message;
-        // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations before
-        // the next one (the Newton model is not positive definite this far out).
+        // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
+        // |Dh.zeta| is below 0.3 of what it was (the Newton model is not positive
+        // definite this far out).
         newton_not_before = iteration + 1 + newton_wait;
         newton_wait *= 2;
+        newton_retry_below = 0.3 * std::abs(result.history.back().descent);
       }
     }
     if (!have_direction) {
