@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <random>
 
 #include "test_helpers.hpp"
 
@@ -116,6 +117,46 @@ TEST(Smoothing, KeepsSlowMotionAndLinesRemovesFastNoise) {
   EXPECT_LT(fast, 0.02);
   EXPECT_THROW(smoothSamples(t, v, 0.0), MorphError);
   EXPECT_THROW(smoothSamples(t, v, -1.0), MorphError);
+}
+
+TEST(Smoothing, TheConfigSmoothsTheSourceBeforeTheMapAndRejectsABadCutoff) {
+  // The puppet's config smooths at 5 Hz: noise added to the CMU window's mapped joints
+  // is taken out of the desired accelerations; a negative cutoff is named.
+  const MorphConfig puppet = loadMorphConfig("puppet");
+  EXPECT_DOUBLE_EQ(puppet.source_smoothing_hz, 5.0);
+  EXPECT_DOUBLE_EQ(loadMorphConfig("paper_arm").source_smoothing_hz, 0.0);
+  SourceMotion motion = readSourceMotion(testing::packagePath("data/mocap/cmu-01_01.bvh"), defaultConfigPath("puppet"), 1.0, 0.5);
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0.0, 0.01);  // 0.01 rad / m of jitter per sample
+  SourceMotion noisy = motion;
+  for (int i = 0; i < noisy.positions.rows(); ++i)
+    for (int j = 0; j < noisy.positions.cols(); ++j) noisy.positions(i, j) += noise(rng);
+  MorphConfig raw = puppet;
+  raw.source_smoothing_hz = 0.0;
+  auto peakAcceleration = [](const MorphConfig& config, const SourceMotion& m) {
+    const MorphProblem problem = buildMorphProblem(config, m);
+    Vector qdd(problem.model->numConfiguration());
+    double peak = 0.0;
+    for (double t : problem.grid) {
+      problem.desired->evaluateAcceleration(t, qdd);
+      peak = std::max(peak, qdd.head(problem.model->numDynamic()).cwiseAbs().maxCoeff());
+    }
+    return peak;
+  };
+  const double raw_peak = peakAcceleration(raw, noisy), smoothed_peak = peakAcceleration(puppet, noisy);
+  std::printf("peak desired joint acceleration with 0.01 noise: raw %.0f, smoothed %.0f\n", raw_peak, smoothed_peak);
+  EXPECT_LT(smoothed_peak, 0.2 * raw_peak);
+  const std::string path = "/tmp/marionette_morph_bad_smoothing.yaml";
+  std::ofstream(path) << "map: {joints: [{target: shoulder, source: shoulder}, {target: elbow, source: elbow}]}\n"
+                         "weights:\n  position: {shoulder: 1, elbow: 1, string_x: 1, string_length: 1}\n"
+                         "  velocity: {shoulder_dot: 1, elbow_dot: 1, string_x_dot: 1, string_length_dot: 1}\n"
+                         "  input: {string_x_ddot: 1, string_length_ddot: 1}\nsource_smoothing_hz: -2\n";
+  try {
+    loadMorphConfig("paper_arm", path);
+    FAIL() << "a negative cutoff was accepted";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("source_smoothing_hz"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Map, UnknownTargetsAndSourcesAreNamed) {
