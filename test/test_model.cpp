@@ -11,6 +11,7 @@
 #include "marionette_morph/core/statics.hpp"
 #include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
+#include "../src/core/residual.hpp"  // the Newton-Euler residual, as the oracle
 
 namespace marionette_morph {
 namespace {
@@ -186,6 +187,28 @@ TEST(Constraints, PuppetJacobianMatchesFiniteDifferencesAndVelocities) {
       EXPECT_LT((j.col(c) - fd).cwiseAbs().maxCoeff(), 1e-7) << "trial " << trial << " column " << c;
     }
     EXPECT_LT((j * qd - constraintVelocityResidual(puppet, q, qd)).cwiseAbs().maxCoeff(), 1e-12) << "trial " << trial;
+  }
+}
+
+TEST(Dynamics, PuppetAccelerationsAndTensionsSolveTheEquationsOfMotion) {
+  // f comes from the KKT matrix [M_dd, -J_d'; J_d, 0] (mass matrix and constraint
+  // Jacobian); the inverse-dynamics residual (Newton-Euler) at f's accelerations and
+  // multipliers must vanish, at random states and inputs.
+  const Model puppet(loadModelDescription(modelFilePath("puppet")));
+  const int nq = puppet.numConfiguration(), nd = puppet.numDynamic();
+  ModelData data(puppet);
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  for (int trial = 0; trial < 5; ++trial) {
+    Vector x = puppet.restState(), u(puppet.numInput());
+    for (int i = 0; i < x.size(); ++i) x[i] += (i < nq ? 0.3 : 1.0) * unit(rng);
+    for (int i = 0; i < u.size(); ++i) u[i] = 2.0 * unit(rng);
+    computeDynamics(puppet, data, x, u);
+    Vector qdd(nq), r;
+    qdd << data.xdot.segment(nq, nd), u;
+    const Vector q = x.head(nq), qd = x.tail(nq), lambda = data.multipliers;
+    detail::inverseDynamicsResidual<double>(puppet, q, qd, qdd, lambda, r);
+    EXPECT_LT(r.cwiseAbs().maxCoeff(), 1e-9 * (1.0 + lambda.cwiseAbs().maxCoeff())) << "trial " << trial;
   }
 }
 

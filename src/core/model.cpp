@@ -96,12 +96,46 @@ ModelData::ModelData(const Model& model) {
 }
 
 namespace detail {
-// The residual is linear in (q_dyn_ddot, lambda), so the KKT columns are differences
-// of residual evaluations.
+void dynamicMassMatrix(const Model& model, const Vector& q, Eigen::Ref<Matrix> mass) {
+  // M = sum over bodies of m Jv' Jv + Jw' I Jw (world frame), with the columns of the
+  // body's dynamic ancestor joints k: Jv_k = axis_k x (c - origin_k), Jw_k = axis_k
+  // (revolute) or Jv_k = axis_k, Jw_k = 0 (prismatic).
+  const int nd = model.numDynamic();
+  const auto& bodies = model.description().bodies;
+  thread_local BodyKinematics<double> k;
+  thread_local std::vector<int> chain;
+  thread_local std::vector<Vector3> jv, jw;
+  const Vector zero = Vector::Zero(q.size());
+  forwardKinematics<double>(model, q, zero, zero, k);
+  mass.setZero();
+  for (int b = 0; b < model.numBodies(); ++b) {
+    if (bodies[b].mass <= 0.0 && bodies[b].inertia.isZero()) continue;
+    const Vector3 c = k.origin[b] + k.rotation[b] * bodies[b].com;
+    const Matrix3 inertia = k.rotation[b] * bodies[b].inertia * k.rotation[b].transpose();
+    chain.clear();
+    jv.clear();
+    jw.clear();
+    for (int i = b; i >= 0; i = bodies[i].parent) {
+      const int var = model.bodyVariable(i);
+      if (var < 0 || var >= nd) continue;
+      chain.push_back(var);
+      if (bodies[i].joint_type == JointType::kRevolute) {
+        jv.push_back(k.axis[i].cross(c - k.origin[i]));
+        jw.push_back(k.axis[i]);
+      } else {
+        jv.push_back(k.axis[i]);
+        jw.push_back(Vector3::Zero());
+      }
+    }
+    for (size_t a = 0; a < chain.size(); ++a)
+      for (size_t e = 0; e < chain.size(); ++e)
+        mass(chain[a], chain[e]) += bodies[b].mass * jv[a].dot(jv[e]) + jw[a].dot(inertia * jw[e]);
+  }
+}
+
 void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
-  const int ny = nd + ns;
-  thread_local Vector q, qd, qdd, lambda, r0, r;
+  thread_local Vector q, qd, qdd, lambda, r0;
   q = x.head(nq);
   qd = x.tail(nq);
   qdd.resize(nq);
@@ -109,11 +143,14 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
   qdd.tail(nq - nd) = u;
   lambda.setZero(ns);
   inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0);
-  for (int j = 0; j < ny; ++j) {
-    if (j < nd) qdd[j] = 1.0; else lambda[j - nd] = 1.0;
-    inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r);
-    data.kkt.col(j) = r - r0;
-    if (j < nd) qdd[j] = 0.0; else lambda[j - nd] = 0.0;
+  // The residual is K (q_dyn_ddot, lambda) + r0 with K = [M_dd, -J_d'; J_d, 0]: the
+  // dynamic block of the mass matrix and the constraint Jacobian's dynamic columns.
+  dynamicMassMatrix(model, q, data.kkt.topLeftCorner(nd, nd));
+  if (ns > 0) {
+    const Matrix jac = constraintJacobian(model, q);
+    data.kkt.topRightCorner(nd, ns) = -jac.leftCols(nd).transpose();
+    data.kkt.bottomLeftCorner(ns, nd) = jac.leftCols(nd);
+    data.kkt.bottomRightCorner(ns, ns).setZero();
   }
   data.kkt_lu.compute(data.kkt);
   const auto pivots = data.kkt_lu.matrixLU().diagonal().cwiseAbs();

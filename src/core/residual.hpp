@@ -202,6 +202,9 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
   }
 }
 
+/// The dynamic-dynamic block of the mass matrix at q (nd x nd, into `mass`).
+void dynamicMassMatrix(const Model& model, const Vector& q, Eigen::Ref<Matrix> mass);
+
 /// Solves the KKT system for (q_dyn_ddot, lambda) at (x, u) into data.acc_mult,
 /// leaving the factorized KKT matrix in data (defined in model.cpp).
 void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u);
