@@ -12,7 +12,6 @@
 
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/morph_job.hpp"
-#include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/io/result_writer.hpp"
 
 using namespace marionette_morph;

@@ -27,7 +27,6 @@
 #include "marionette_morph/MorphAction.h"
 #include "marionette_morph/PerformanceState.h"
 #include "marionette_morph/io/csv.hpp"
-#include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/io/result_writer.hpp"
 #include "marionette_morph/ros/conversions.hpp"
 

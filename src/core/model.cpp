@@ -96,17 +96,14 @@ ModelData::ModelData(const Model& model) {
 }
 
 namespace detail {
-void dynamicMassMatrix(const Model& model, const Vector& q, Eigen::Ref<Matrix> mass) {
+void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eigen::Ref<Matrix> mass) {
   // M = sum over bodies of m Jv' Jv + Jw' I Jw (world frame), with the columns of the
   // body's dynamic ancestor joints k: Jv_k = axis_k x (c - origin_k), Jw_k = axis_k
   // (revolute) or Jv_k = axis_k, Jw_k = 0 (prismatic).
   const int nd = model.numDynamic();
   const auto& bodies = model.description().bodies;
-  thread_local BodyKinematics<double> k;
   thread_local std::vector<int> chain;
   thread_local std::vector<Vector3> jv, jw;
-  const Vector zero = Vector::Zero(q.size());
-  forwardKinematics<double>(model, q, zero, zero, k);
   mass.setZero();
   for (int b = 0; b < model.numBodies(); ++b) {
     if (bodies[b].mass <= 0.0 && bodies[b].inertia.isZero()) continue;
@@ -144,10 +141,14 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
   lambda.setZero(ns);
   inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0);
   // The residual is K (q_dyn_ddot, lambda) + r0 with K = [M_dd, -J_d'; J_d, 0]: the
-  // dynamic block of the mass matrix and the constraint Jacobian's dynamic columns.
-  dynamicMassMatrix(model, q, data.kkt.topLeftCorner(nd, nd));
+  // dynamic block of the mass matrix and the constraint Jacobian's dynamic columns, both
+  // from one position-only kinematics pass.
+  thread_local BodyKinematics<double> k;
+  const Vector zero = Vector::Zero(nq);
+  forwardKinematics<double>(model, q, zero, zero, k);
+  dynamicMassMatrix(model, k, data.kkt.topLeftCorner(nd, nd));
   if (ns > 0) {
-    const Matrix jac = constraintJacobian(model, q);
+    const Matrix jac = constraintJacobian(model, q, k);
     data.kkt.topRightCorner(nd, ns) = -jac.leftCols(nd).transpose();
     data.kkt.bottomLeftCorner(ns, nd) = jac.leftCols(nd);
     data.kkt.bottomRightCorner(ns, ns).setZero();
@@ -206,14 +207,20 @@ Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vec
 }
 
 Matrix constraintJacobian(const Model& model, const Vector& q) {
-  // One kinematics pass, then per string the chain from its hook's body to the root:
+  thread_local detail::BodyKinematics<double> k;
+  const Vector zero = Vector::Zero(q.size());
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  return detail::constraintJacobian(model, q, k);
+}
+
+namespace detail {
+Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k) {
+  // Per string the chain from its hook's body to the root:
   // d hook / d q_j = axis_j x (hook - origin_j) (revolute) or axis_j (prismatic), and
   // phi = |hook - anchor| - length has d phi = n . (d hook - d anchor) - d length.
   const int nq = model.numConfiguration();
   Matrix jac = Matrix::Zero(model.numStrings(), nq);
   const Vector zero = Vector::Zero(nq);
-  thread_local detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
   const auto& bodies = model.description().bodies;
   for (int s = 0; s < model.numStrings(); ++s) {
     const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
@@ -231,6 +238,7 @@ Matrix constraintJacobian(const Model& model, const Vector& q) {
   }
   return jac;
 }
+}  // namespace detail
 
 bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int max_iterations) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();

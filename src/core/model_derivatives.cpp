@@ -91,6 +91,7 @@ void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const
   computeDynamicsDerivatives(model, data, x, u);
   const Vector gx = data.A.middleRows(nq, nd).transpose() * p_acc;
   const Vector gu = data.B.middleRows(nq, nd).transpose() * p_acc;
+  const Matrix a_at_x = data.A, b_at_x = data.B;  // restored below: data stays at (x, u)
   Vector xp = x;
   for (int j = 0; j < nx; ++j) {
     const double h = 1.5e-8 * (1.0 + std::abs(x[j]));
@@ -102,7 +103,9 @@ void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const
   }
   data.hess_xx = 0.5 * (data.hess_xx + data.hess_xx.transpose()).eval();
   data.hess_uu.setZero();  // f is affine in u
-  computeDynamicsDerivatives(model, data, x, u);  // leave data consistent with (x, u)
+  computeDynamics(model, data, x, u);  // leave data consistent with (x, u)
+  data.A = a_at_x;
+  data.B = b_at_x;
 }
 
 }  // namespace marionette_morph

@@ -202,8 +202,13 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
   }
 }
 
-/// The dynamic-dynamic block of the mass matrix at q (nd x nd, into `mass`).
-void dynamicMassMatrix(const Model& model, const Vector& q, Eigen::Ref<Matrix> mass);
+/// The dynamic-dynamic block of the mass matrix (nd x nd, into `mass`) from the bodies'
+/// position kinematics `k` (forwardKinematics at q with zero rates).
+void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eigen::Ref<Matrix> mass);
+
+/// The constraint Jacobian d phi / d q (strings x nq) from the position kinematics `k`
+/// at q (see constraintJacobian(model, q)).
+Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k);
 
 /// Solves the KKT system for (q_dyn_ddot, lambda) at (x, u) into data.acc_mult,
 /// leaving the factorized KKT matrix in data (defined in model.cpp).

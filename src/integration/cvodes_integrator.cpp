@@ -168,7 +168,8 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   impl.solver_error.clear();
   impl.rhs_evaluations = 0;
 
-  const auto clock_start = std::chrono::steady_clock::now();
+  const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;
+  const auto clock_start = debug ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
   IntegrationOutcome out;
   out.time_reached = t0;
   out.final_state = y0;
@@ -179,7 +180,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
                                                    : ": " + impl.last_error);
     return out;
   };
-  if (record) { record->clear(); *record = DenseTrajectory(n); }
+  if (record) *record = DenseTrajectory(n);
 
   CvodesRun run;
   run.y = N_VNew_Serial(n, impl.context);
@@ -192,8 +193,10 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetUserData(run.mem, &impl);
   CVodeSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
   CVodeSetMaxStep(run.mem, settings.max_step);
-  const long max_steps = static_cast<long>(settings.max_steps_per_second * std::abs(t1 - t0)) +
-                         static_cast<long>(grid.size()) + 10;
+  const long max_steps = settings.max_steps > 0
+                             ? settings.max_steps
+                             : static_cast<long>(settings.max_steps_per_second * std::abs(t1 - t0)) +
+                                   static_cast<long>(grid.size()) + 10;
   CVodeSetMaxNumSteps(run.mem, max_steps);
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
@@ -296,7 +299,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     out.quadrature = view(run.q);
   }
   out.rhs_evaluations = impl.rhs_evaluations;
-  if (std::getenv("MORPH_DEBUG_INTEGRATOR")) {
+  if (debug) {
     long nje = 0, nni = 0;
     CVodeGetNumJacEvals(run.mem, &nje);
     CVodeGetNumNonlinSolvIters(run.mem, &nni);

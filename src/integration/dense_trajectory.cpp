@@ -14,12 +14,6 @@ int findSegment(const std::vector<double>& times, double t, int hint) {
   return std::clamp(static_cast<int>(it - times.begin()) - 1, 0, n - 2);
 }
 
-void DenseTrajectory::reserve(int knots) {
-  times_.reserve(knots);
-  values_.reserve(static_cast<size_t>(knots) * dimension_);
-  derivatives_.reserve(static_cast<size_t>(knots) * dimension_);
-}
-
 void DenseTrajectory::assign(std::vector<double>&& times, std::vector<double>&& values,
                              std::vector<double>&& derivatives) {
   const size_t n = static_cast<size_t>(dimension_);

@@ -19,6 +19,14 @@ namespace {
 std::string temporaryName(const std::string& path) { return path + ".tmp" + std::to_string(::getpid()); }
 
 
+/// [[a, b], ...] of sample intervals (s).
+std::string jsonIntervals(const std::vector<std::pair<double, double>>& intervals) {
+  std::string out = "[";
+  for (size_t i = 0; i < intervals.size(); ++i)
+    out += (i ? ", [" : "[") + jsonNumber(intervals[i].first) + ", " + jsonNumber(intervals[i].second) + "]";
+  return out + "]";
+}
+
 void writeTable(std::ostringstream& out, const std::vector<std::string>& header, const std::vector<double>& times,
                 const std::vector<const Matrix*>& blocks) {
   for (size_t i = 0; i < header.size(); ++i) out << (i ? "," : "") << header[i];
@@ -130,22 +138,15 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
   bool first = true;
   for (size_t i = 0; i < s.off_track_intervals.size(); ++i) {
     if (s.off_track_intervals[i].empty()) continue;
-    j << (first ? "" : ", ") << jsonString(model.configurationNames()[i]) << ": [";
-    for (size_t k = 0; k < s.off_track_intervals[i].size(); ++k)
-      j << (k ? ", " : "") << "[" << jsonNumber(s.off_track_intervals[i][k].first) << ", "
-        << jsonNumber(s.off_track_intervals[i][k].second) << "]";
-    j << "]";
+    j << (first ? "" : ", ") << jsonString(model.configurationNames()[i]) << ": " << jsonIntervals(s.off_track_intervals[i]);
     first = false;
   }
   j << "},\n  \"strings\": [";
   for (int k = 0; k < model.numStrings(); ++k) {
     j << (k ? "," : "") << "\n    {\"name\": " << jsonString(model.stringNames()[k])
       << ", \"min_tension_n\": " << jsonNumber(s.tensions.col(k).minCoeff())
-      << ", \"max_tension_n\": " << jsonNumber(s.tensions.col(k).maxCoeff()) << ", \"pushing_intervals_s\": [";
-    for (size_t i = 0; i < s.pushing_intervals[k].size(); ++i)
-      j << (i ? ", " : "") << "[" << jsonNumber(s.pushing_intervals[k][i].first) << ", "
-        << jsonNumber(s.pushing_intervals[k][i].second) << "]";
-    j << "]}";
+      << ", \"max_tension_n\": " << jsonNumber(s.tensions.col(k).maxCoeff())
+      << ", \"pushing_intervals_s\": " << jsonIntervals(s.pushing_intervals[k]) << "}";
   }
   j << "\n  ],\n  \"history\": [";
   for (size_t i = 0; i < r.history.size(); ++i) {

@@ -28,8 +28,19 @@ void parallelFor(int count, int threads, const std::function<void(int first, int
   if (failure) std::rethrow_exception(failure);
 }
 
+namespace {
+/// Sorted `times` thinned to knots at least `spacing` apart, keeping the first and the last.
+std::vector<double> thinnedTimes(const std::vector<double>& times, double spacing) {
+  std::vector<double> thinned;
+  for (double t : times)
+    if (thinned.empty() || t - thinned.back() >= spacing - 1e-12) thinned.push_back(t);
+  if (times.back() - thinned.back() > 1e-9) thinned.push_back(times.back());
+  return thinned;
+}
+}  // namespace
+
 LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads, double spacing)
-    : problem_(problem), iterate_(iterate), cost_(problem), data_(*problem.model),
+    : problem_(problem), iterate_(iterate), cost_(problem),
       cached_time_(std::numeric_limits<double>::quiet_NaN()) {
   const Model& model = *problem.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
@@ -39,15 +50,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
   std::vector<double> times = problem.grid;
   times.insert(times.end(), iterate.x.times().begin(), iterate.x.times().end());
   std::sort(times.begin(), times.end());
-  {
-    std::vector<double> thinned;
-    for (double t : times)
-      if (thinned.empty() || t - thinned.back() >= spacing - 1e-12) thinned.push_back(t);
-    if (thinned.back() < times.back()) thinned.push_back(times.back());
-    times.swap(thinned);
-  }
-  std::sort(times.begin(), times.end());
-  times.erase(std::unique(times.begin(), times.end(), [](double a, double b) { return b - a < 1e-9; }), times.end());
+  times = thinnedTimes(times, spacing);
   const int count = static_cast<int>(times.size());
   Matrix states(nx, count), inputs(nu, count);  // gathered serially: segment caches
   for (int k = 0; k < count; ++k) {
@@ -64,16 +67,17 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
     }
   });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
-  // The structural part, fixed: q' = qdot, q_kin'' = u.
-  computeDynamicsDerivatives(model, data_, states.col(0), inputs.col(0));
-  A = data_.A;
-  B = data_.B;
+  // The structural part, fixed: q' = qdot, q_kin'' = u (the dynamic rows come from at()).
+  A = Matrix::Zero(nx, nx);
+  A.topRightCorner(nq, nq).setIdentity();
+  B = Matrix::Zero(nx, nu);
+  B.bottomRows(nu).setIdentity();
   buffer_.resize(nd * (nx + nu));
 }
 
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
     : x(other.x), u(other.u), a(other.a), b(other.b), A(other.A), B(other.B), problem_(problem), iterate_(iterate),
-      cost_(problem), data_(*problem.model), cached_time_(std::numeric_limits<double>::quiet_NaN()),
+      cost_(problem), cached_time_(std::numeric_limits<double>::quiet_NaN()),
       linearization_table_(other.linearization_table_), newton_table_(other.newton_table_), buffer_(other.buffer_) {}
 
 void LocalModel::at(double t) {
@@ -124,11 +128,7 @@ void LocalModel::multiplyB(const Vector& v, Vector& out) const {
 void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate, double spacing, int threads) {
   const Model& model = *problem_.model;
   const int nx = model.numState(), nu = model.numInput();
-  // Table times: the grid thinned to `spacing`, always with both ends.
-  std::vector<double> times;
-  for (double t : problem_.grid)
-    if (times.empty() || t - times.back() >= spacing - 1e-12) times.push_back(t);
-  if (times.back() < problem_.end_time) times.push_back(problem_.end_time);
+  std::vector<double> times = thinnedTimes(problem_.grid, spacing);  // with both ends
   const int count = static_cast<int>(times.size());
   // Inputs gathered first (the trajectories' segment caches are not thread-safe).
   Matrix states(nx, count), inputs(nu, count), costates(nx, count);
@@ -434,8 +434,8 @@ class DescentState : public OdeSystem {
     const Vector v_hi = v_;
     inputAt(t_lo, z);
     const Vector v_lo = v_;
-    inputAt(t, z);
-    const Vector z_dot = w_.local().A * z + w_.local().B * v_;
+    Vector z_dot;
+    rhs(t, z, z_dot);  // also v_ and ko_ at t
     v_out.append(t, v_, (v_hi - v_lo) / (t_hi - t_lo) - ko_ * z_dot);
   }
   DenseTrajectory v_out;
@@ -495,9 +495,7 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   y_end.tail(n) = r_end;
   IntegratorSettings settings = options.riccati_integration;
   settings.blow_up_bound = options.riccati_bound;
-  if (max_riccati_steps > 0)  // the integrator's budget: per second, plus the grid's stops
-    settings.max_steps_per_second = std::max(1.0, (max_riccati_steps - static_cast<double>(pb.grid.size())) /
-                                                      (pb.end_time - pb.start_time));
+  if (max_riccati_steps > 0) settings.max_steps = max_riccati_steps;
   DenseTrajectory riccati_solution;
   IntegrationOutcome run =
       integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings, &riccati_solution, cancel);

@@ -39,6 +39,7 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"absolute_tolerance", setter(s.absolute_tolerance)},
             {"max_step", setter(s.max_step)},
             {"max_steps_per_second", setter(s.max_steps_per_second)},
+            {"max_steps", setter(s.max_steps)},
             {"blow_up_bound", setter(s.blow_up_bound)},
             {"stiff", setter(s.stiff)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <exception>
 #include <limits>
+#include <optional>
 #include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
@@ -39,6 +40,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   CvodesIntegrator integrator, side_integrator;
   SolverResult result;
   const char* const kPromptStop = " (prompt stop: the inputs are the optimizer's continuous ones, not resampled)";
+  auto within_tolerance = [&](double descent) {
+    return std::abs(descent) <= options_.tolerance * std::max(result.cost, 1e-300);
+  };
+  // The linearization about result.trajectory (reset when the iterate moves): the final
+  // resampling reuses the last iteration's.
+  std::optional<LocalModel> linearized;
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
     result.message = message;
@@ -50,7 +57,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       SolverOptions slow = options_;
       slow.regulator_state_scale = options_.output_regulator_state_scale;
       slow.regulator_input_scale = options_.output_regulator_input_scale;
-      LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+      if (!linearized) linearized.emplace(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+      LocalModel& local = *linearized;
       FeedbackGain gain;
       // Cancellable too: a cancel here returns the continuous iterate at once.
       const LqOutcome lq = solveRegulator(local, slow, integrator, gain, cancel);
@@ -101,7 +109,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       phase_start = now;
       return s;
     };
-    LocalModel local(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+    LocalModel& local = linearized.emplace(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
     report.linearization_s = lap();
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
@@ -154,8 +162,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
       // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
       // round-off): that is convergence, not a failed direction.
-      const bool within_tolerance = std::abs(direction.descent) <= options_.tolerance * std::max(result.cost, 1e-300);
-      if (lq.ok && (direction.descent < 0.0 || within_tolerance)) {
+      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
         have_direction = true;
         report.method = DescentMethod::kNewton;
       } else {
@@ -185,7 +192,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.direction_s = lap();
 
     // 3. Stopping criteria.
-    if (std::abs(direction.descent) <= options_.tolerance * std::max(result.cost, 1e-300)) {
+    if (within_tolerance(direction.descent)) {
       emit();
       return finish(SolverStatus::kConverged, "converged: |Dh.zeta| = " + std::to_string(std::abs(direction.descent)) +
                                                   " <= tolerance * cost");
@@ -235,6 +242,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.step = gamma;
     report.line_search_s = lap();
     emit();
+    linearized.reset();  // it refers to the iterate being replaced
     result.trajectory = std::move(current.trajectory);
     result.cost = current.cost;
     result.iterations = iteration + 1;

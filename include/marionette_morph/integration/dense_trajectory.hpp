@@ -19,7 +19,6 @@ class DenseTrajectory {
   DenseTrajectory() = default;
   explicit DenseTrajectory(int dimension, Interpolation interpolation = Interpolation::kHermite)
       : dimension_(dimension), interpolation_(interpolation) {}
-  Interpolation interpolation() const { return interpolation_; }
 
   int dimension() const { return dimension_; }
   int numKnots() const { return static_cast<int>(times_.size()); }
@@ -29,7 +28,6 @@ class DenseTrajectory {
   const std::vector<double>& times() const { return times_; }
 
   void clear() { times_.clear(); values_.clear(); derivatives_.clear(); }
-  void reserve(int knots);
   /// Takes over knots built elsewhere (times strictly increasing; values and
   /// derivatives knot after knot): no copy.
   void assign(std::vector<double>&& times, std::vector<double>&& values, std::vector<double>&& derivatives);

@@ -36,7 +36,7 @@ class OdeSystem {
 struct IntegratorSettings {
   double relative_tolerance = 1e-8;
   double absolute_tolerance = 1e-10;
-  double max_step = 0.01;        ///< s; steps also end at every grid time
+  double max_step = 0.01;        ///< s, the longest step
   /// Step budget per second of the interval (the grid's stops come on top): more
   /// steps is a failed integration, so a runaway trial ends in bounded time.
   double max_steps_per_second = 20000;
@@ -52,6 +52,9 @@ struct IntegratorSettings {
   /// true: onStep and the record see every step and every grid time; false: only the
   /// grid times (trajectories stored at the grid's resolution).
   bool report_every_step = true;
+  /// > 0: at most this many steps instead of the per-second budget (an absolute budget,
+  /// e.g. relative to another integration's step count).
+  long max_steps = 0;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };

@@ -59,7 +59,6 @@ class LocalModel {
   const MorphProblem& problem_;
   const TrajectoryPair& iterate_;
   TrackingCost cost_;
-  ModelData data_;
   double cached_time_;
   CubicSpline linearization_table_, newton_table_;
   Vector buffer_;
