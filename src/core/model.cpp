@@ -240,39 +240,56 @@ Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinemat
 }
 }  // namespace detail
 
+namespace {
+/// phi(q) and, when `jac` is given, d phi / d q, from one position kinematics pass.
+void stringResidualAndJacobian(const Model& model, const Vector& q, Vector& phi, Matrix* jac) {
+  thread_local detail::BodyKinematics<double> k;
+  thread_local Vector zero;
+  zero.setZero(q.size());
+  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  phi.resize(model.numStrings());
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
+    phi[s] = (p.hook - p.anchor).norm() - p.length;
+  }
+  if (jac) *jac = detail::constraintJacobian(model, q, k);
+}
+}  // namespace
+
 bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int max_iterations) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   if (model.numStrings() == 0) return true;
-  auto q = x.head(nq);
-  auto qd = x.tail(nq);
+  Vector q = x.head(nq);
   // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
   // corrections inside an integration are tiny), refreshed when it does not.
-  Matrix jac = constraintJacobian(model, q);
+  Vector phi;
+  Matrix jac;
+  stringResidualAndJacobian(model, q, phi, &jac);
   Eigen::LDLT<Matrix> normal(jac.leftCols(nd) * jac.leftCols(nd).transpose());
-  Vector phi = constraintResidual(model, q);
-  double moved = 0.0;
-  bool converged = false;
+  bool jacobian_at_q = true, converged = false;
   for (int it = 0; it < max_iterations; ++it) {
     const double before = phi.lpNorm<Eigen::Infinity>();
     if (before <= tolerance) {
       converged = true;
       break;
     }
-    const Vector step = jac.leftCols(nd).transpose() * normal.solve(phi);
-    q.head(nd) -= step;
-    moved += step.norm();
-    phi = constraintResidual(model, q);
+    q.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(phi);
     // Full Gauss-Newton while far off (quadratic convergence), simplified near.
-    if (before > 1e-6 || phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
+    jacobian_at_q = before > 1e-6;
+    stringResidualAndJacobian(model, q, phi, jacobian_at_q ? &jac : nullptr);
+    if (!jacobian_at_q && phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
       jac = constraintJacobian(model, q);
-      normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+      jacobian_at_q = true;
     }
+    if (jacobian_at_q) normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
   }
   if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
-  if (moved > 1e-9) {  // the configuration moved: the velocity constraint needs its Jacobian
-    jac = constraintJacobian(model, q);
+  if (!jacobian_at_q) {  // the configuration moved: the velocity constraint needs its Jacobian
+    stringResidualAndJacobian(model, q, phi, &jac);
     normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
   }
+  x.head(nq) = q;
+  auto qd = x.tail(nq);
   qd.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(jac * qd);
   return true;
 }

@@ -31,6 +31,76 @@ using Impl = CvodesIntegrator::Impl;
 
 Eigen::Map<Vector> view(N_Vector v) { return Eigen::Map<Vector>(N_VGetArrayPointer(v), N_VGetLength(v)); }
 
+// CVODES spends much of its time in vector sums and norms on short vectors (the
+// predictor alone does q(q+1)/2 sums per step); the serial library's versions are
+// scalar loops behind several special-case branches. These are the same operations,
+// vectorized by Eigen (z may alias x or y: all are coefficient-wise).
+using VectorMap = Eigen::Map<Vector>;
+VectorMap data(N_Vector v) { return VectorMap(NV_DATA_S(v), NV_LENGTH_S(v)); }
+void linearSum(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
+  if (a == 1.0 && b == 1.0) data(z) = data(x) + data(y);
+  else if (b == 1.0) data(z) = a * data(x) + data(y);
+  else if (a == 1.0) data(z) = data(x) + b * data(y);
+  else data(z) = a * data(x) + b * data(y);
+}
+void scale(realtype c, N_Vector x, N_Vector z) { data(z) = c * data(x); }
+realtype wrmsNorm(N_Vector x, N_Vector w) {
+  return std::sqrt(data(x).cwiseProduct(data(w)).squaredNorm() / static_cast<double>(NV_LENGTH_S(x)));
+}
+Vector linearCombinationOf(int count, const realtype* c, N_Vector* x) {
+  Vector sum = c[0] * data(x[0]);
+  for (int i = 1; i < count; ++i) sum += c[i] * data(x[i]);
+  return sum;
+}
+int linearCombination(int count, realtype* c, N_Vector* x, N_Vector z) {
+  if (count == 1) {
+    scale(c[0], x[0], z);
+    return 0;
+  }
+  if (count == 2) {
+    linearSum(c[0], x[0], c[1], x[1], z);
+    return 0;
+  }
+  for (int i = 1; i < count; ++i)
+    if (x[i] == z) {  // not CVODES' use (z may be x[0]), but allowed by the interface
+      const Vector sum = linearCombinationOf(count, c, x);
+      data(z) = sum;
+      return 0;
+    }
+  auto out = data(z);
+  if (x[0] == z) out *= c[0];
+  else out = c[0] * data(x[0]);
+  for (int i = 1; i < count; ++i) out += c[i] * data(x[i]);
+  return 0;
+}
+int scaleAddMulti(int count, realtype* a, N_Vector x, N_Vector* y, N_Vector* z) {
+  for (int i = 0; i < count; ++i) linearSum(a[i], x, 1.0, y[i], z[i]);
+  return 0;
+}
+void useFastOperations(N_Vector v) {
+  v->ops->nvlinearcombination = linearCombination;
+  v->ops->nvscaleaddmulti = scaleAddMulti;
+  v->ops->nvlinearsum = linearSum;
+  v->ops->nvscale = scale;
+  v->ops->nvwrmsnorm = wrmsNorm;
+}
+// The dense matrix operations of the Newton matrix M = I - gamma J.
+Eigen::Map<Matrix> data(SUNMatrix m) {
+  return Eigen::Map<Matrix>(SUNDenseMatrix_Data(m), SUNDenseMatrix_Rows(m), SUNDenseMatrix_Columns(m));
+}
+void useFastOperations(SUNMatrix m) {
+  m->ops->copy = [](SUNMatrix from, SUNMatrix to) {
+    data(to) = data(from);
+    return 0;
+  };
+  m->ops->scaleaddi = [](realtype c, SUNMatrix a) {
+    auto d = data(a);
+    d *= c;
+    d.diagonal().array() += 1.0;
+    return 0;
+  };
+}
+
 int rhsCallback(realtype t, N_Vector y, N_Vector ydot, void* user) {
   auto* impl = static_cast<Impl*>(user);
   ++impl->rhs_evaluations;
@@ -185,6 +255,8 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CvodesRun run;
   run.y = N_VNew_Serial(n, impl.context);
   run.dky = N_VNew_Serial(n, impl.context);
+  useFastOperations(run.y);  // CVODES' own vectors are clones of y
+  useFastOperations(run.dky);
   view(run.y) = y0;
   run.mem = CVodeCreate(settings.stiff ? CV_BDF : CV_ADAMS, impl.context);
   if (!run.mem) return fail("CVodeCreate failed");
@@ -200,6 +272,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetMaxNumSteps(run.mem, max_steps);
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
+    useFastOperations(run.matrix);  // and CVODES' saved copy is its clone
     run.solver = EigenDenseSolver::create(impl.context);
     CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
     if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
@@ -210,6 +283,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   }
   if (nq > 0) {
     run.q = N_VNew_Serial(nq, impl.context);
+    useFastOperations(run.q);
     N_VConst(0.0, run.q);
     CVodeQuadInit(run.mem, quadCallback, run.q);
   }

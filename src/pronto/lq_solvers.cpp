@@ -300,7 +300,8 @@ class ProjectedCostate : public OdeSystem {
 ///   Ko = Ro^-1 (B'P + So'),  vo = Ro^-1 (B' r + b).
 class DescentWeights {
  public:
-  DescentWeights(LocalModel& local, bool newton, bool identity) : local_(local), newton_(newton) {
+  DescentWeights(LocalModel& local, bool newton, bool identity, double newton_scale = 1.0)
+      : local_(local), newton_(newton), newton_scale_(newton_scale) {
     const CostWeights& w = local.problem().weights;
     n_ = local.problem().model->numState();
     const int m = local.problem().model->numInput();
@@ -318,6 +319,10 @@ class DescentWeights {
     local_.at(t);
     if (newton_) {
       local_.newtonTerms(t, hxx_, s_);
+      if (newton_scale_ != 1.0) {
+        hxx_ *= newton_scale_;
+        s_ *= newton_scale_;
+      }
       qo_ = q_cost_ + hxx_;
     }
   }
@@ -340,6 +345,7 @@ class DescentWeights {
  private:
   LocalModel& local_;
   bool newton_;
+  double newton_scale_;
   int n_;
   Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_, bp_, br_;
   Vector ro_inv_;
@@ -481,12 +487,13 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
 }
 
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
-                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps) {
+                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps,
+                       double newton_scale) {
   const MorphProblem& pb = local.problem();
   const int n = pb.model->numState();
   local.at(pb.end_time);
   const Vector r_end = local.cost().terminalGradient(local.x);
-  DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity");
+  DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity", newton_scale);
   // Backward: Riccati and affine term, stored densely (the terminal boundary layer is
   // resolved by the integrator's steps).
   DescentRiccati riccati(weights);
