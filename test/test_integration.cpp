@@ -160,6 +160,51 @@ TEST(Cvodes, TooManyStepsIsAFailure) {
   EXPECT_NE(out.message.find("steps"), std::string::npos) << out.message;
 }
 
+/// y' = -k(t) y with k = 2000/s on [stiff_from, stiff_to] and 1/s elsewhere: under Adams
+/// (no linear algebra) its steps are limited by stability, so nearly all come there.
+class LocallyStiff : public OdeSystem {
+ public:
+  LocallyStiff(double stiff_from, double stiff_to) : from_(stiff_from), to_(stiff_to) {}
+  int dimension() const override { return 1; }
+  bool rhs(double t, const Vector& y, Vector& ydot) override {
+    ydot = -(t >= from_ && t <= to_ ? 2000.0 : 1.0) * y;
+    return true;
+  }
+
+ private:
+  double from_, to_;
+};
+
+TEST(Cvodes, AProratedBudgetStopsASolutionThatSpendsItsStepsEarly) {
+  LocallyStiff system(0.0, 0.3);
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  s.stiff = false;
+  const IntegrationOutcome full = integrator.integrate(system, 0.0, 1.0, Vector::Ones(1), {}, s);
+  ASSERT_TRUE(full.ok()) << full.message;
+  // The whole budget from the start: the solution's own step count (plus 10 %) is enough.
+  s.max_steps = static_cast<long>(1.1 * full.steps);
+  ASSERT_TRUE(integrator.integrate(system, 0.0, 1.0, Vector::Ones(1), {}, s).ok());
+  // Prorated (20 % from the start): by t = 0.3 only 1.1 * (0.2 + 0.8 * 0.3) = 48 % of
+  // it, while the solution has then spent nearly all its steps.
+  s.prorated_budget_floor = 0.2;
+  const IntegrationOutcome prorated = integrator.integrate(system, 0.0, 1.0, Vector::Ones(1), {}, s);
+  EXPECT_EQ(prorated.status, IntegrationStatus::kFailed);
+  EXPECT_LT(prorated.time_reached, 0.3);
+  EXPECT_LT(prorated.steps, full.steps * 0.6);
+  EXPECT_NE(prorated.message.find("in proportion"), std::string::npos) << prorated.message;
+  // The same stiffness at the end: the budget is there when the steps are needed.
+  LocallyStiff late(0.7, 1.0);
+  s.prorated_budget_floor = 1.0;
+  s.max_steps = 0;
+  const IntegrationOutcome late_full = integrator.integrate(late, 0.0, 1.0, Vector::Ones(1), {}, s);
+  ASSERT_TRUE(late_full.ok()) << late_full.message;
+  s.max_steps = static_cast<long>(1.1 * late_full.steps);
+  s.prorated_budget_floor = 0.2;
+  const IntegrationOutcome late_prorated = integrator.integrate(late, 0.0, 1.0, Vector::Ones(1), {}, s);
+  EXPECT_TRUE(late_prorated.ok()) << late_prorated.message;
+}
+
 TEST(Cvodes, ASetCancelFlagStopsTheIntegration) {
   Oscillator osc(1.0);
   CvodesIntegrator integrator;

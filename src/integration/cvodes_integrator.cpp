@@ -324,8 +324,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     }
     const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
-    if (++out.steps > max_steps)
-      return fail("more than " + std::to_string(max_steps) + " steps by t = " + std::to_string(t));
+    ++out.steps;
+    const double covered = settings.prorated_budget_floor >= 1.0 ? 1.0 : std::abs((t - t0) / (t1 - t0));
+    const double budget = max_steps * (settings.prorated_budget_floor + (1.0 - settings.prorated_budget_floor) * covered);
+    if (out.steps > std::min(budget, static_cast<double>(max_steps)))
+      return fail("more than " + std::to_string(static_cast<long>(budget)) + " steps by t = " + std::to_string(t) +
+                  (covered < 1.0 ? " (budget in proportion to the interval covered)" : ""));
     // Grid times passed inside this step, from the interpolant.
     while (next + 1 < stops.size() && (t - stops[next]) * direction > eps) {
       const double tg = stops[next++];

@@ -300,8 +300,7 @@ class ProjectedCostate : public OdeSystem {
 ///   Ko = Ro^-1 (B'P + So'),  vo = Ro^-1 (B' r + b).
 class DescentWeights {
  public:
-  DescentWeights(LocalModel& local, bool newton, bool identity, double newton_scale = 1.0)
-      : local_(local), newton_(newton), newton_scale_(newton_scale) {
+  DescentWeights(LocalModel& local, bool newton, bool identity) : local_(local), newton_(newton) {
     const CostWeights& w = local.problem().weights;
     n_ = local.problem().model->numState();
     const int m = local.problem().model->numInput();
@@ -319,10 +318,6 @@ class DescentWeights {
     local_.at(t);
     if (newton_) {
       local_.newtonTerms(t, hxx_, s_);
-      if (newton_scale_ != 1.0) {
-        hxx_ *= newton_scale_;
-        s_ *= newton_scale_;
-      }
       qo_ = q_cost_ + hxx_;
     }
   }
@@ -345,7 +340,6 @@ class DescentWeights {
  private:
   LocalModel& local_;
   bool newton_;
-  double newton_scale_;
   int n_;
   Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_, bp_, br_;
   Vector ro_inv_;
@@ -487,13 +481,12 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
 }
 
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
-                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps,
-                       double newton_scale) {
+                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps) {
   const MorphProblem& pb = local.problem();
   const int n = pb.model->numState();
   local.at(pb.end_time);
   const Vector r_end = local.cost().terminalGradient(local.x);
-  DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity", newton_scale);
+  DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity");
   // Backward: Riccati and affine term, stored densely (the terminal boundary layer is
   // resolved by the integrator's steps).
   DescentRiccati riccati(weights);
@@ -502,7 +495,10 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   y_end.tail(n) = r_end;
   IntegratorSettings settings = options.riccati_integration;
   settings.blow_up_bound = options.riccati_bound;
-  if (max_riccati_steps > 0) settings.max_steps = max_riccati_steps;
+  if (max_riccati_steps > 0) {
+    settings.max_steps = max_riccati_steps;
+    settings.prorated_budget_floor = options.newton_riccati_budget_floor;
+  }
   DenseTrajectory riccati_solution;
   IntegrationOutcome run =
       integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings, &riccati_solution, cancel);

@@ -40,6 +40,7 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"max_step", setter(s.max_step)},
             {"max_steps_per_second", setter(s.max_steps_per_second)},
             {"max_steps", setter(s.max_steps)},
+            {"prorated_budget_floor", setter(s.prorated_budget_floor)},
             {"blow_up_bound", setter(s.blow_up_bound)},
             {"stiff", setter(s.stiff)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},
@@ -64,9 +65,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
             {"newton_riccati_step_factor", setter(o.newton_riccati_step_factor)},
+            {"newton_riccati_budget_floor", setter(o.newton_riccati_budget_floor)},
             {"newton_table_spacing", setter(o.newton_table_spacing)},
-            {"newton_damped_retries", setter(o.newton_damped_retries)},
-            {"newton_damping", setter(o.newton_damping)},
             {"linearization_spacing", setter(o.linearization_spacing)},
             {"threads", setter(o.threads)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
@@ -81,8 +81,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.armijo_alpha > 0 && o.armijo_alpha < 0.5)) throw MorphError(where + ".armijo_alpha: must be in (0, 0.5)");
   if (!(o.linearization_spacing > 0)) throw MorphError(where + ".linearization_spacing: must be > 0");
   if (!(o.newton_table_spacing > 0)) throw MorphError(where + ".newton_table_spacing: must be > 0");
-  if (o.newton_damped_retries < 0) throw MorphError(where + ".newton_damped_retries: must be >= 0");
-  if (!(o.newton_damping > 0 && o.newton_damping < 1)) throw MorphError(where + ".newton_damping: must be in (0, 1)");
+  if (!(o.newton_riccati_budget_floor > 0 && o.newton_riccati_budget_floor <= 1))
+    throw MorphError(where + ".newton_riccati_budget_floor: must be in (0, 1]");
   if (o.threads < 1) throw MorphError(where + ".threads: must be >= 1");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");

@@ -88,7 +88,6 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   result.cost = current.cost;
 
   int newton_not_before = 0, newton_wait = 1;
-  double newton_scale = 1.0;  // of the Newton terms in the next Newton attempt
   double newton_retry_below = std::numeric_limits<double>::infinity();
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
@@ -155,32 +154,19 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (try_newton) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
-      const long step_cap = static_cast<long>(options_.newton_riccati_step_factor * regulator_steps);
-      if (lq.ok) local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
-      else report.note = lq.message;
-      // Exact Newton (or the scale that last worked), then (if asked) damped Newton
-      // terms: scale s, s d, s d^2, ...
-      double scale = newton_scale;
-      for (int attempt = 0; lq.ok && attempt <= options_.newton_damped_retries;
-           ++attempt, scale *= options_.newton_damping) {
-        lq = solveDescent(local, true, options_, integrator, direction, cancel, step_cap, scale);
-        if (lq.cancelled) break;
-        // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
-        // round-off): that is convergence, not a failed direction.
-        if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
-          have_direction = true;
-          report.method = DescentMethod::kNewton;
-          if (scale != 1.0) report.note += "Newton terms scaled by " + std::to_string(scale);
-          // Next time one step less damped.
-          newton_scale = std::min(1.0, scale / options_.newton_damping);
-          break;
-        }
-        report.note += (scale != 1.0 ? "damped (x" + std::to_string(scale) + "): " : "") +
-                       (lq.ok ? std::string("Newton direction was not a descent direction") : lq.message) + "; ";
-        lq.ok = true;  // the next scale reuses the costate and the Newton terms
+      if (lq.ok) {
+        local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
+        lq = solveDescent(local, true, options_, integrator, direction, cancel,
+                          static_cast<long>(options_.newton_riccati_step_factor * regulator_steps));
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
-      if (!have_direction) {
+      // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
+      // round-off): that is convergence, not a failed direction.
+      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
+        have_direction = true;
+        report.method = DescentMethod::kNewton;
+      } else {
+        report.note = lq.ok ? "Newton direction was not a descent direction" : lq.message;
         // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
         // |Dh.zeta| is below 0.3 of what it was (the Newton model is not positive
         // definite this far out).

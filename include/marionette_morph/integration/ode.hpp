@@ -55,6 +55,10 @@ struct IntegratorSettings {
   /// > 0: at most this many steps instead of the per-second budget (an absolute budget,
   /// e.g. relative to another integration's step count).
   long max_steps = 0;
+  /// < 1: the step budget is spent in proportion to the interval covered: by time t at
+  /// most budget * (floor + (1 - floor) * |t - t0| / |t1 - t0|) steps. A solution that
+  /// stiffens early (a Riccati on its way to a conjugate point) then fails early.
+  double prorated_budget_floor = 1.0;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };

@@ -106,10 +106,9 @@ struct DescentDirection {
 };
 /// `max_riccati_steps` > 0 caps the Riccati pass's steps (a Newton model that is not
 /// positive definite shows as a Riccati that stiffens on its way to a conjugate point).
-/// `newton_scale` multiplies the Newton terms (1: Newton; towards 0: the steepest metric).
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options,
                        CvodesIntegrator& integrator, DescentDirection& direction,
-                       const std::atomic<bool>* cancel, long max_riccati_steps = 0, double newton_scale = 1.0);
+                       const std::atomic<bool>* cancel, long max_riccati_steps = 0);
 
 /// Packs the upper triangle of a symmetric matrix (column by column) and back.
 void packSymmetric(const Matrix& p, Eigen::Ref<Vector> packed);

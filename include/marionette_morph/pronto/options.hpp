@@ -47,12 +47,9 @@ struct SolverOptions {
   /// A Newton descent Riccati may take at most this many times the regulator Riccati's
   /// steps: one that stiffens on its way to a conjugate point fails early and cheaply.
   double newton_riccati_step_factor = 3.0;
-  /// When the exact Newton model fails (its Riccati escapes or its direction does not
-  /// descend), retry up to this many times with the Newton terms scaled by
-  /// newton_damping, newton_damping^2, ... (a model between Newton's and the steepest
-  /// metric's, which is positive definite for a small enough scale) before steepest descent.
-  int newton_damped_retries = 0;
-  double newton_damping = 0.3;
+  /// ... spent in proportion to the horizon covered, this fraction of it from the start
+  /// (1: all of it from the start).
+  double newton_riccati_budget_floor = 0.2;
   /// Integrator settings of the projections (the admissible trajectories and their
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
   /// (A trial projection over its step budget counts as failed.)
