@@ -274,6 +274,29 @@ TEST(Solver, IterationLimitReturnsTheBestAdmissibleIterate) {
   EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
 }
 
+TEST(Solver, TwoThreadsGiveTheSerialResult) {
+  // On two threads the steepest direction is computed beside the regulator, the Newton
+  // terms are split, and line-search trials run in pairs (gamma, gamma/2): the first
+  // acceptable trial in the serial order must still win.
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.max_iterations = 4;  // steepest iterations whose searches take 2 and 3 trials
+  options.threads = 1;
+  const SolverResult serial = ProntoSolver(w.problem, options).solve(w.initial);
+  options.threads = 2;
+  const SolverResult parallel = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(serial.history.size(), parallel.history.size());
+  int searches_over_one_trial = 0;
+  for (size_t k = 0; k < serial.history.size(); ++k) {
+    EXPECT_EQ(serial.history[k].cost, parallel.history[k].cost) << "iteration " << k;
+    EXPECT_EQ(serial.history[k].step, parallel.history[k].step) << "iteration " << k;
+    EXPECT_EQ(serial.history[k].line_search_trials, parallel.history[k].line_search_trials) << "iteration " << k;
+    if (serial.history[k].line_search_trials > 1) ++searches_over_one_trial;
+  }
+  EXPECT_GE(searches_over_one_trial, 2);  // the pairs were exercised
+  EXPECT_EQ(serial.cost, parallel.cost);
+}
+
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   WavingMorph w;
   ProntoSolver solver(w.problem, w.config.options);

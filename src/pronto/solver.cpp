@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
+#include <future>
 #include <limits>
 #include <optional>
 #include <thread>
@@ -31,6 +32,21 @@ ProntoSolver::ProntoSolver(const MorphProblem& problem, SolverOptions options)
     : problem_(problem), options_(std::move(options)) {
   problem_.validate();
 }
+
+namespace {
+/// What a line-search trial on another thread reads, copied (evaluation caches are per
+/// object): the problem (its desired trajectory too), the iterate, the direction, the gain.
+struct TrialCopies {
+  TrialCopies(const MorphProblem& p, const TrajectoryPair& it, const DescentDirection& d, const FeedbackGain& g)
+      : problem(p), iterate(it), direction(d), gain(g) {
+    problem.desired = std::make_shared<DesiredTrajectory>(*p.desired);
+  }
+  MorphProblem problem;
+  TrajectoryPair iterate;
+  DescentDirection direction;
+  FeedbackGain gain;
+};
+}  // namespace
 
 SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationCallback& callback,
                                  const std::atomic<bool>* cancel) {
@@ -207,32 +223,60 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                                                        std::to_string(options_.max_iterations) + ")");
     }
 
-    // 4. Armijo search along the projected curve.
+    // 4. Armijo search along the projected curve. On two threads the trials go in
+    // pairs (gamma, beta gamma) side by side, the second on copies of everything it
+    // reads (per-object caches); the first acceptable trial in the serial order wins,
+    // so the result does not depend on the thread count.
     bool accepted = false;
     double gamma = 1.0;
     if (report.method == DescentMethod::kSteepest && !result.history.empty() && result.history.back().step > 0.0)
       gamma = std::min(1.0, result.history.back().step / options_.armijo_beta);
     std::string last_failure;
-    for (int trial = 0; trial < options_.max_line_search_trials; ++trial, gamma *= options_.armijo_beta) {
+    std::optional<TrialCopies> copies;
+    if (options_.threads >= 2 && options_.max_line_search_trials >= 2)
+      copies.emplace(problem_, result.trajectory, direction, regulator);
+    auto judge = [&](ProjectionOutcome& candidate, double g, int trial) {
       report.line_search_trials = trial + 1;
-      const Curve curve{&result.trajectory.x, &result.trajectory.u, &direction.z, &direction.v, gamma};
-      ProjectionOutcome candidate = project(problem_, curve, &regulator, options_, integrator, cancel);
-      if (candidate.cancelled) {
-        emit();
-        return finish(SolverStatus::kCancelled, "cancelled");
-      }
       if (std::getenv("MORPH_DEBUG_LINE_SEARCH"))
-        std::fprintf(stderr, "  trial gamma %.4g: %s %.6g\n", gamma, candidate.ok ? "cost" : candidate.message.c_str(),
+        std::fprintf(stderr, "  trial gamma %.4g: %s %.6g\n", g, candidate.ok ? "cost" : candidate.message.c_str(),
                      candidate.cost);
       if (!candidate.ok) {
         last_failure = candidate.message;
-        continue;
+        return false;
       }
-      if (candidate.cost <= result.cost + options_.armijo_alpha * gamma * direction.descent) {
-        current = std::move(candidate);
-        accepted = true;
-        break;
+      if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
+      current = std::move(candidate);
+      gamma = g;
+      return true;
+    };
+    for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
+      const bool paired = copies && trial + 1 < options_.max_line_search_trials;
+      const double second_gamma = gamma * options_.armijo_beta;
+      std::atomic<bool> stop_second{false};
+      std::future<ProjectionOutcome> second;
+      if (paired)
+        second = std::async(std::launch::async, [&] {
+          const Curve curve{&copies->iterate.x, &copies->iterate.u, &copies->direction.z, &copies->direction.v,
+                            second_gamma};
+          return project(copies->problem, curve, &copies->gain, options_, side_integrator, &stop_second);
+        });
+      const Curve curve{&result.trajectory.x, &result.trajectory.u, &direction.z, &direction.v, gamma};
+      ProjectionOutcome first = project(problem_, curve, &regulator, options_, integrator, cancel);
+      const bool first_accepted = !first.cancelled && judge(first, gamma, trial);
+      if (paired) {
+        if (first_accepted || first.cancelled) stop_second = true;
+        // The second trial watches its own flag: pass a cancel on to it while waiting.
+        while (second.wait_for(std::chrono::milliseconds(1)) != std::future_status::ready)
+          if (cancelled()) stop_second = true;
       }
+      ProjectionOutcome second_outcome = paired ? second.get() : ProjectionOutcome();
+      if (first.cancelled || (paired && !first_accepted && second_outcome.cancelled)) {
+        emit();
+        return finish(SolverStatus::kCancelled, "cancelled");
+      }
+      accepted = first_accepted || (paired && judge(second_outcome, second_gamma, trial + 1));
+      if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
+      trial += paired ? 2 : 1;
     }
     if (!accepted) {
       emit();
