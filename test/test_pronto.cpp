@@ -207,15 +207,30 @@ TEST(Newton, TermsAreTabulatedAlongTheIterate) {
   DenseTrajectory costate;
   ASSERT_TRUE(solveCostate(local, regulator, options, integrator, costate, nullptr).ok);
   local.tabulateNewtonTerms(costate, 0.05, 2);
-  // At a table time the terms are the model's own second derivatives along the iterate.
-  const double t = 3.0;
-  Matrix hxx, hxu;
-  local.newtonTerms(t, hxx, hxu);
+  const int table_size = 201;  // 10 s every 50 ms, both ends
+  EXPECT_EQ(local.newtonTermsComputed(), 0);
   ModelData data(*w.problem.model);
-  computeDynamicsSecondDerivatives(*w.problem.model, data, some.trajectory.x(t), some.trajectory.u(t), costate(t));
-  ASSERT_GT(data.hess_xx.norm(), 1e-6);
-  EXPECT_LT((hxx - data.hess_xx).norm(), 1e-9 * data.hess_xx.norm());
-  EXPECT_LT((hxu - data.hess_xu).norm(), 1e-9 * (1.0 + data.hess_xu.norm()));
+  Matrix hxx, hxu;
+  // Filled from T backward as asked: near T only the last few terms are computed.
+  local.newtonTerms(9.93, hxx, hxu);
+  EXPECT_GT(local.newtonTermsComputed(), 0);
+  EXPECT_LT(local.newtonTermsComputed(), table_size / 4);
+  // At a table time the terms are the model's own second derivatives along the iterate;
+  // between table times (mid-interval) the interpolation is close to them.
+  for (double t : {3.0, 3.025, 7.175}) {
+    local.newtonTerms(t, hxx, hxu);
+    computeDynamicsSecondDerivatives(*w.problem.model, data, some.trajectory.x(t), some.trajectory.u(t), costate(t));
+    ASSERT_GT(data.hess_xx.norm(), 1e-6);
+    const bool knot = t == 3.0;
+    const double xx_error = (hxx - data.hess_xx).norm() / data.hess_xx.norm();
+    const double xu_error = (hxu - data.hess_xu).norm() / (1.0 + data.hess_xu.norm());
+    std::printf("t = %.3f: relative error of the tabulated terms %.2e (xx), %.2e (xu)\n", t, xx_error, xu_error);
+    EXPECT_LT(xx_error, knot ? 1e-9 : 1e-4) << "t = " << t;
+    EXPECT_LT(xu_error, knot ? 1e-9 : 1e-4) << "t = " << t;
+  }
+  // Down to t = 3.0's stencil (table index 58), in chunks of 12: not the whole table.
+  EXPECT_GE(local.newtonTermsComputed(), table_size - 58);
+  EXPECT_LE(local.newtonTermsComputed(), table_size - 58 + 12);
 }
 
 TEST(Regulator, FeedbackStabilizesAPerturbedArm) {

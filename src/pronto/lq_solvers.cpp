@@ -78,7 +78,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
     : x(other.x), u(other.u), a(other.a), b(other.b), A(other.A), B(other.B), problem_(problem), iterate_(iterate),
       cost_(problem), cached_time_(std::numeric_limits<double>::quiet_NaN()),
-      linearization_table_(other.linearization_table_), newton_table_(other.newton_table_), buffer_(other.buffer_) {}
+      linearization_table_(other.linearization_table_), buffer_(other.buffer_), newton_(other.newton_) {}
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
@@ -128,34 +128,114 @@ void LocalModel::multiplyB(const Vector& v, Vector& out) const {
 void LocalModel::tabulateNewtonTerms(const DenseTrajectory& costate, double spacing, int threads) {
   const Model& model = *problem_.model;
   const int nx = model.numState(), nu = model.numInput();
-  std::vector<double> times = thinnedTimes(problem_.grid, spacing);  // with both ends
-  const int count = static_cast<int>(times.size());
-  // Inputs gathered first (the trajectories' segment caches are not thread-safe).
-  Matrix states(nx, count), inputs(nu, count), costates(nx, count);
+  NewtonTable& table = newton_;
+  table.times = thinnedTimes(problem_.grid, spacing);  // with both ends
+  const int count = static_cast<int>(table.times.size());
+  // Inputs gathered now (the trajectories' segment caches are not thread-safe).
+  table.states.resize(nx, count);
+  table.inputs.resize(nu, count);
+  table.costates.resize(nx, count);
   for (int k = 0; k < count; ++k) {
-    iterate_.x.evaluate(times[k], states.col(k));
-    iterate_.u.evaluate(times[k], inputs.col(k));
-    costate.evaluate(times[k], costates.col(k));
+    iterate_.x.evaluate(table.times[k], table.states.col(k));
+    iterate_.u.evaluate(table.times[k], table.inputs.col(k));
+    costate.evaluate(table.times[k], table.costates.col(k));
   }
-  Matrix table(nx * nx + nx * nu, count);
-  parallelFor(count, threads, [&](int first, int stride) {
-    ModelData second(model);
-    for (int k = first; k < count; k += stride) {
-      computeDynamicsSecondDerivatives(model, second, states.col(k), inputs.col(k), costates.col(k));
-      table.col(k).head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);
-      table.col(k).tail(nx * nu) = Eigen::Map<const Vector>(second.hess_xu.data(), nx * nu);
-    }
-  });
-  newton_table_ = CubicSpline(std::move(times), std::move(table));
-  cached_time_ = std::numeric_limits<double>::quiet_NaN();
+  table.values.resize(nx * nx + nx * nu, count);
+  table.first_computed = count;
+  table.threads = threads;
+  table.segment = count - 2;
 }
 
-void LocalModel::newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const {
+int LocalModel::newtonTermsComputed() const {
+  return static_cast<int>(newton_.times.size()) - newton_.first_computed;
+}
+
+void LocalModel::computeNewtonColumnsFrom(int column) {
+  NewtonTable& table = newton_;
+  if (column >= table.first_computed) return;
+  // Chunks of a few entries per thread (or more, for a long table).
+  const int chunk = std::max(4 * table.threads, static_cast<int>(table.times.size()) / 16);
+  const int from = std::max(0, std::min(column, table.first_computed - chunk));
+  const int count = table.first_computed - from;
+  const Model& model = *problem_.model;
+  const int nx = model.numState(), nu = model.numInput();
+  parallelFor(count, table.threads, [&](int first, int stride) {
+    ModelData second(model);
+    for (int k = from + first; k < from + count; k += stride) {
+      computeDynamicsSecondDerivatives(model, second, table.states.col(k), table.inputs.col(k), table.costates.col(k));
+      table.values.col(k).head(nx * nx) = Eigen::Map<const Vector>(second.hess_xx.data(), nx * nx);
+      table.values.col(k).tail(nx * nu) = Eigen::Map<const Vector>(second.hess_xu.data(), nx * nu);
+    }
+  });
+  table.first_computed = from;
+}
+
+namespace {
+/// Fornberg's weights: derivative m (0..2) at x0 ~ sum_j weights[m][j] y(x[j]), exact
+/// for polynomials of degree < n.
+void finiteDifferenceWeights(double x0, const double* x, int n, double weights[3][5]) {
+  for (int m = 0; m < 3; ++m)
+    for (int j = 0; j < n; ++j) weights[m][j] = 0.0;
+  double c1 = 1.0, c4 = x[0] - x0;
+  weights[0][0] = 1.0;
+  for (int i = 1; i < n; ++i) {
+    const int mn = std::min(i, 2);
+    double c2 = 1.0;
+    const double c5 = c4;
+    c4 = x[i] - x0;
+    for (int j = 0; j < i; ++j) {
+      const double c3 = x[i] - x[j];
+      c2 *= c3;
+      if (j == i - 1) {
+        for (int k = mn; k >= 1; --k) weights[k][i] = c1 * (k * weights[k - 1][i - 1] - c5 * weights[k][i - 1]) / c2;
+        weights[0][i] = -c1 * c5 * weights[0][i - 1] / c2;
+      }
+      for (int k = mn; k >= 1; --k) weights[k][j] = (c4 * weights[k][j] - k * weights[k - 1][j]) / c3;
+      weights[0][j] = c4 * weights[0][j] / c3;
+    }
+    c1 = c2;
+  }
+}
+}  // namespace
+
+void LocalModel::newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) {
+  NewtonTable& table = newton_;
+  const std::vector<double>& times = table.times;
+  const int count = static_cast<int>(times.size()), last = count - 2;
+  if (count < 2) throw std::logic_error("newtonTerms: no table (tabulateNewtonTerms first)");
+  t = std::min(std::max(t, times.front()), times.back());
+  int& i = table.segment;  // times[i] <= t <= times[i + 1]
+  i = std::min(std::max(i, 0), last);
+  while (i > 0 && t < times[i]) --i;
+  while (i < last && t > times[i + 1]) ++i;
+  // Quintic Hermite on [t_i, t_i+1] from the values and the first and second time
+  // derivatives at both knots, those by finite differences over five neighbouring
+  // table times (fewer if the table is shorter): C2, so the Riccati pass sees a smooth
+  // right-hand side, and local, so the table can be filled backward as it is used.
+  const int stencil = std::min(count, 5);
+  auto stencilStart = [&](int k) { return std::min(std::max(k - 2, 0), count - stencil); };
+  const int first_column = stencilStart(i);
+  computeNewtonColumnsFrom(first_column);
+  double w[7] = {0, 0, 0, 0, 0, 0, 0};  // weights of the columns first_column ...
+  const double h = times[i + 1] - times[i], s = (t - times[i]) / h;
+  const double s2 = s * s, s3 = s2 * s, s4 = s3 * s, s5 = s4 * s;
+  const double basis[2][3] = {{1 - 10 * s3 + 15 * s4 - 6 * s5, s - 6 * s3 + 8 * s4 - 3 * s5, 0.5 * (s2 - 3 * s3 + 3 * s4 - s5)},
+                              {10 * s3 - 15 * s4 + 6 * s5, -4 * s3 + 7 * s4 - 3 * s5, 0.5 * (s3 - 2 * s4 + s5)}};
+  for (int end = 0; end < 2; ++end) {
+    const int k = i + end, start = stencilStart(k);
+    double fd[3][5];
+    finiteDifferenceWeights(times[k], times.data() + start, stencil, fd);
+    w[k - first_column] += basis[end][0];
+    for (int j = 0; j < stencil; ++j)
+      w[start + j - first_column] += basis[end][1] * h * fd[1][j] + basis[end][2] * h * h * fd[2][j];
+  }
   const int nx = problem_.model->numState(), nu = problem_.model->numInput();
-  newton_buffer_.resize(newton_table_.dimension());
-  newton_table_.evaluate(t, newton_buffer_);
-  hess_xx = Eigen::Map<const Matrix>(newton_buffer_.data(), nx, nx);
-  hess_xu = Eigen::Map<const Matrix>(newton_buffer_.data() + nx * nx, nx, nu);
+  Vector& value = table.buffer;
+  value.setZero(table.values.rows());
+  for (int c = 0; c < 7 && first_column + c < count; ++c)
+    if (w[c] != 0.0) value += w[c] * table.values.col(first_column + c);
+  hess_xx = Eigen::Map<const Matrix>(value.data(), nx, nx);
+  hess_xu = Eigen::Map<const Matrix>(value.data() + nx * nx, nx, nu);
 }
 
 // ---------------------------------------------------------------------------

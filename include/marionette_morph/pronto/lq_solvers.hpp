@@ -46,11 +46,16 @@ class LocalModel {
   void multiplyA(const Vector& z, Vector& out) const;                             ///< A z
   void multiplyB(const Vector& v, Vector& out) const;                             ///< B v
 
-  /// Tabulates the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu at grid times
-  /// about `spacing` (s) apart (cubic spline in between), on `threads` threads.
+  /// Prepares the table of the Newton terms sum_k q_k f^k_xx and sum_k q_k f^k_xu at
+  /// grid times about `spacing` (s) apart. Entries are computed when first needed, in
+  /// chunks on `threads` threads, from T backward (the order the Riccati pass asks):
+  /// a Newton attempt that fails near T has paid only for the terms it used.
   void tabulateNewtonTerms(const DenseTrajectory& costate, double spacing, int threads);
-  /// Newton terms at t (after tabulateNewtonTerms).
-  void newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu) const;
+  /// Newton terms at t (after tabulateNewtonTerms): exact at the table times, quintic
+  /// Hermite in between (C2; derivatives from five-point differences: local).
+  void newtonTerms(double t, Matrix& hess_xx, Matrix& hess_xu);
+  /// Table times whose terms have been computed so far.
+  int newtonTermsComputed() const;
 
   const MorphProblem& problem() const { return problem_; }
   const TrackingCost& cost() const { return cost_; }
@@ -60,9 +65,19 @@ class LocalModel {
   const TrajectoryPair& iterate_;
   TrackingCost cost_;
   double cached_time_;
-  CubicSpline linearization_table_, newton_table_;
+  CubicSpline linearization_table_;
   Vector buffer_;
-  mutable Vector newton_buffer_;
+  struct NewtonTable {
+    std::vector<double> times;
+    Matrix states, inputs, costates;  // along the iterate at the table times
+    Matrix values;                    // one column per time; valid from column `first_computed` on
+    int first_computed = 0;
+    int threads = 1;
+    int segment = 0;  // cache of the last segment
+    Vector buffer;
+  } newton_;
+  /// Computes the table's columns from `column` up to the first one computed.
+  void computeNewtonColumnsFrom(int column);
 };
 
 /// A time-varying gain K(t) (nu x nx), sampled on the problem grid (cubic spline).
