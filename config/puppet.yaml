@@ -70,8 +70,7 @@ optimizer:
   # same cost to 1e-5 as with 1e-6).
   riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
-  # tabulated every 5 ms (the default, 20 ms, suits smooth key-framed motion like the
-  # arm's). The iterates are stored at the 100 Hz grid; that representation limits how
+  # tabulated every 5 ms (20 ms stalled; the default is the 10 ms grid). The iterates are stored at the 100 Hz grid; that representation limits how
   # far Dh.zeta can be driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
   # puppet's convergence tolerance is 1e-5 of the cost.
   linearization_spacing: 0.005

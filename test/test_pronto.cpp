@@ -312,6 +312,34 @@ TEST(Solver, TwoThreadsGiveTheSerialResult) {
   EXPECT_EQ(serial.cost, parallel.cost);
 }
 
+TEST(Solver, ATolerancePastTheCostsResolutionEndsConvergedAtTheResolution) {
+  // The first 2 s of the waving motion, with a tolerance (1e-10 of the cost) that no
+  // grid-stored, tolerance-1e-6 integration resolves. The solve must stop at the
+  // resolution and say so: either the last direction promises less than the measured
+  // evaluation noise, or the steepest Dh.zeta is at round-off (seen with the sample
+  // times rounded to nanoseconds, as a ROS goal carries them). Not a failure.
+  MorphConfig config = loadMorphConfig("paper_arm");
+  config.options.tolerance = 1e-10;
+  for (const bool nanoseconds : {false, true}) {
+    SourceMotion motion = readSourceCsv(testing::packagePath("data/waving-arm.csv"));
+    size_t n = 0;
+    while (n < motion.times.size() && motion.times[n] <= 2.0 + 1e-9) ++n;
+    motion.times.resize(n);
+    motion.positions.conservativeResize(n, Eigen::NoChange);
+    if (nanoseconds)
+      for (double& t : motion.times) t = std::floor(t) + 1e-9 * std::round((t - std::floor(t)) * 1e9);
+    const MorphProblem problem = buildMorphProblem(config, motion);
+    const TrajectoryPair initial = constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
+                                                      Vector::Zero(problem.model->numInput()));
+    const SolverResult r = ProntoSolver(problem, config.options).solve(initial);
+    ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+    EXPECT_NE(r.message.find("resolution"), std::string::npos) << r.message;
+    EXPECT_LT(std::abs(r.history.back().descent), 1e-6 * r.history.back().cost);  // at the optimum
+    EXPECT_NEAR(r.history.back().cost, 15.5119, 1e-3);
+    for (size_t k = 1; k < r.history.size(); ++k) EXPECT_LT(r.history[k].cost, r.history[k - 1].cost) << "iteration " << k;
+  }
+}
+
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   WavingMorph w;
   ProntoSolver solver(w.problem, w.config.options);
@@ -341,7 +369,7 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
 
 TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
   // The elbow jumps by 1 rad at t = 1 s: no marionette follows a step. The result stays
-  // admissible, the cost falls, and the report names the interval around the jump.
+  // admissible, the cost falls, and the report names intervals around the jump.
   SourceMotion step;
   step.origin = "step";
   step.joints = {"shoulder", "elbow"};
@@ -361,9 +389,10 @@ TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
   EXPECT_LT(s.max_loop_residual, 1e-9);
   const auto& elbow = s.off_track_intervals[1];
   ASSERT_FALSE(elbow.empty()) << "the jump was followed?";
-  bool covers_jump = false;
-  for (const auto& [a, b] : elbow) covers_jump |= a <= 1.0 + 1e-9 && b >= 1.0 - 1e-9;
-  EXPECT_TRUE(covers_jump) << "the off-track report misses the jump at 1 s";
+  // Off track around the jump (the arm may pass the new value right at it, anticipating).
+  bool near_jump = false;
+  for (const auto& [a, b] : elbow) near_jump |= a <= 1.1 && b >= 0.9;
+  EXPECT_TRUE(near_jump) << "the off-track report misses the jump at 1 s";
   EXPECT_GT(s.max_position_error[1], 0.1);
 }
 

@@ -214,7 +214,17 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                                                   " <= tolerance * cost");
     }
     if (direction.descent >= 0.0) {
+      // A steepest Dh.zeta is -zeta' W zeta < 0 in exact arithmetic: a non-negative one
+      // at the level of the cost's integration error is the derivative's own resolution.
       emit();
+      if (direction.descent <= 10.0 * options_.state_integration.relative_tolerance * std::abs(result.cost)) {
+        char text[200];
+        std::snprintf(text, sizeof text,
+                      "converged to the derivative's resolution: the steepest Dh.zeta is %.3g, at the cost's "
+                      "integration error (tolerance * cost = %.3g)",
+                      direction.descent, options_.tolerance * result.cost);
+        return finish(SolverStatus::kConverged, text);
+      }
       return finish(SolverStatus::kFailed, "no descent direction (Dh.zeta = " + std::to_string(direction.descent) + ")");
     }
     if (iteration >= options_.max_iterations) {
@@ -227,6 +237,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // pairs (gamma, beta gamma) side by side, the second on copies of everything it
     // reads (per-object caches); the first acceptable trial in the serial order wins,
     // so the result does not depend on the thread count.
+    // Near the optimum the decrease a trial must show falls to the cost's integration
+    // noise (about the state tolerance times the cost): trials below it are pointless.
     bool accepted = false;
     double gamma = 1.0;
     if (report.method == DescentMethod::kSteepest && !result.history.empty() && result.history.back().step > 0.0)
@@ -238,7 +250,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     auto judge = [&](ProjectionOutcome& candidate, double g, int trial) {
       report.line_search_trials = trial + 1;
       if (std::getenv("MORPH_DEBUG_LINE_SEARCH"))
-        std::fprintf(stderr, "  trial gamma %.4g: %s %.6g\n", g, candidate.ok ? "cost" : candidate.message.c_str(),
+        std::fprintf(stderr, "  trial gamma %.4g: %s %.10g\n", g, candidate.ok ? "cost" : candidate.message.c_str(),
                      candidate.cost);
       if (!candidate.ok) {
         last_failure = candidate.message;
@@ -249,7 +261,27 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       gamma = g;
       return true;
     };
+    auto below_noise = [&](double g) {
+      return g * std::abs(direction.descent) <
+             0.1 * options_.state_integration.relative_tolerance * std::abs(result.cost);
+    };
+    // A search that reaches the noise measures it: the iterate re-projected with this
+    // iteration's regulator (its cost so far came from the previous one's). If that
+    // difference is as large as the decrease the direction promises (|Dh.zeta| / 2 for
+    // a full Newton step), the cost cannot resolve further progress: converged to the
+    // cost's resolution (said so in the message), not a failed search.
+    double resolution = -1.0;
     for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
+      if (below_noise(gamma)) {
+        const Curve here{&result.trajectory.x, &result.trajectory.u};
+        ProjectionOutcome base = project(problem_, here, &regulator, options_, integrator, cancel);
+        if (base.cancelled) {
+          emit();
+          return finish(SolverStatus::kCancelled, "cancelled");
+        }
+        if (base.ok) resolution = std::abs(base.cost - result.cost);
+        break;
+      }
       const bool paired = copies && trial + 1 < options_.max_line_search_trials;
       const double second_gamma = gamma * options_.armijo_beta;
       std::atomic<bool> stop_second{false};
@@ -278,10 +310,22 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
       trial += paired ? 2 : 1;
     }
+    if (!accepted && resolution >= 0.5 * std::abs(direction.descent)) {
+      char text[200];
+      std::snprintf(text, sizeof text,
+                    "converged to the cost's resolution: |Dh.zeta| = %.3g promises less than the cost's evaluation "
+                    "noise %.3g (tolerance * cost = %.3g)",
+                    std::abs(direction.descent), resolution, options_.tolerance * result.cost);
+      report.note += std::string(report.note.empty() ? "" : "; ") + text;
+      emit();
+      return finish(SolverStatus::kConverged, text);
+    }
     if (!accepted) {
       emit();
       return finish(SolverStatus::kLineSearchFailed,
-                    "the Armijo search found no acceptable step" + (last_failure.empty() ? "" : " (" + last_failure + ")"));
+                    "the Armijo search found no acceptable step" +
+                        (last_failure.empty() ? std::string(below_noise(gamma) ? " above the cost's integration noise" : "")
+                                              : " (" + last_failure + ")"));
     }
     report.step = gamma;
     report.line_search_s = lap();
