@@ -52,6 +52,7 @@ add_library(marionette_morph_core STATIC
   src/core/model_derivatives.cpp
   src/core/paper_arm.cpp
   src/core/statics.cpp
+  src/core/allocator.cpp
   src/integration/dense_trajectory.cpp
   src/integration/cvodes_integrator.cpp
   src/pronto/cost.cpp

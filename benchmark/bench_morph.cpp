@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <thread>
 
+#include "marionette_morph/core/allocator.hpp"
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/morph_job.hpp"
 
@@ -125,4 +126,11 @@ BENCHMARK(BM_CancelLatency)->UseManualTime()->Iterations(5)->Unit(benchmark::kMi
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  marionette_morph::keepFreedMemoryForReuse();  // as the morph CLI and server do
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

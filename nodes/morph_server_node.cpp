@@ -1,9 +1,11 @@
 // morph_server: the morph action server (see marionette_morph/ros/morph_server.hpp).
 #include <ros/ros.h>
 
+#include "marionette_morph/core/allocator.hpp"
 #include "marionette_morph/ros/morph_server.hpp"
 
 int main(int argc, char** argv) {
+  marionette_morph::keepFreedMemoryForReuse();
   ros::init(argc, argv, "morph_server");
   try {
     marionette_morph::MorphServer server(ros::NodeHandle("~"));

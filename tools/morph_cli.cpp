@@ -10,6 +10,7 @@
 #include <map>
 #include <string>
 
+#include "marionette_morph/core/allocator.hpp"
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/morph_job.hpp"
 #include "marionette_morph/io/result_writer.hpp"
@@ -53,6 +54,7 @@ std::string get(const Arguments& a, const std::string& key) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  keepFreedMemoryForReuse();
   try {
     const Arguments args = parse(argc, argv);
     MorphConfig config = loadMorphConfig(get(args, "model"), get(args, "config"));
