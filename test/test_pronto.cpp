@@ -139,23 +139,29 @@ SolverOptions tightOptions(SolverOptions options) {
 }
 
 TEST(Descent, DescentDerivativeMatchesFiniteDifferenceOfProjectedCost) {
-  WavingMorph w;
-  const SolverOptions options = tightOptions(w.config.options);
-  CvodesIntegrator integrator;
-  const Curve initial{&w.initial.x, &w.initial.u};
-  ProjectionOutcome base = project(w.problem, initial, nullptr, options, integrator, nullptr);
-  ASSERT_TRUE(base.ok) << base.message;
-  LocalModel local(w.problem, base.trajectory);
-  FeedbackGain regulator;
-  ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
-  DescentDirection direction;
-  ASSERT_TRUE(solveDescent(local, false, options, integrator, direction, nullptr).ok);
-  ASSERT_LT(direction.descent, 0.0);
-  const double gamma = 1e-4;
-  const Curve curve{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, gamma};
-  const ProjectionOutcome trial = project(w.problem, curve, &regulator, options, integrator, nullptr);
-  ASSERT_TRUE(trial.ok);
-  EXPECT_NEAR((trial.cost - base.cost) / gamma, direction.descent, 5e-3 * std::abs(direction.descent));
+  // BDF Riccati passes keep (P, r) for the forward pass; Adams ones (large systems) keep
+  // only (Ko, vo), linear between steps: both directions must be what Dh.zeta says.
+  for (const bool stiff : {true, false}) {
+    WavingMorph w;
+    SolverOptions options = tightOptions(w.config.options);
+    options.riccati_integration.stiff = stiff;
+    CvodesIntegrator integrator;
+    const Curve initial{&w.initial.x, &w.initial.u};
+    ProjectionOutcome base = project(w.problem, initial, nullptr, options, integrator, nullptr);
+    ASSERT_TRUE(base.ok) << base.message;
+    LocalModel local(w.problem, base.trajectory);
+    FeedbackGain regulator;
+    ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+    DescentDirection direction;
+    ASSERT_TRUE(solveDescent(local, false, options, integrator, direction, nullptr).ok);
+    ASSERT_LT(direction.descent, 0.0);
+    const double gamma = 1e-4;
+    const Curve curve{&base.trajectory.x, &base.trajectory.u, &direction.z, &direction.v, gamma};
+    const ProjectionOutcome trial = project(w.problem, curve, &regulator, options, integrator, nullptr);
+    ASSERT_TRUE(trial.ok);
+    EXPECT_NEAR((trial.cost - base.cost) / gamma, direction.descent, 5e-3 * std::abs(direction.descent))
+        << (stiff ? "BDF" : "Adams") << " Riccati pass";
+  }
 }
 
 TEST(Projection, ProjectingAnAdmissibleTrajectoryReturnsIt) {

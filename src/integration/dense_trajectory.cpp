@@ -17,8 +17,10 @@ int findSegment(const std::vector<double>& times, double t, int hint) {
 void DenseTrajectory::assign(std::vector<double>&& times, std::vector<double>&& values,
                              std::vector<double>&& derivatives) {
   const size_t n = static_cast<size_t>(dimension_);
-  if (values.size() != times.size() * n || derivatives.size() != times.size() * n)
-    throw MorphError("DenseTrajectory: one value and one derivative per knot and dimension are needed");
+  const bool derivatives_needed = interpolation_ == Interpolation::kHermite || !derivatives.empty();
+  if (values.size() != times.size() * n || (derivatives_needed && derivatives.size() != times.size() * n))
+    throw MorphError("DenseTrajectory: one value (and, for Hermite interpolation, one derivative) per knot and "
+                     "dimension are needed");
   for (size_t k = 1; k < times.size(); ++k)
     if (!(times[k] > times[k - 1])) throw MorphError("DenseTrajectory: knot times must increase");
   times_ = std::move(times);

@@ -425,10 +425,35 @@ class DescentWeights {
   Vector ro_inv_;
 };
 
-// -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b
+// -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b.
+// With `record_gains`, records what the forward pass needs, (Ko, vo), at every step
+// (linear in between): a fifth of the size of (P, r) with derivatives, whose record
+// was most of the puppet's descent time (memory traffic).
 class DescentRiccati : public OdeSystem {
  public:
-  explicit DescentRiccati(DescentWeights& weights) : w_(weights), n_(weights.local().problem().model->numState()) {}
+  DescentRiccati(DescentWeights& weights, bool record_gains)
+      : w_(weights), n_(weights.local().problem().model->numState()), record_gains_(record_gains) {}
+  void onStep(double t, const Vector& y, bool) override {
+    if (!record_gains_ || (!gain_times_.empty() && t == gain_times_.back())) return;
+    w_.at(t);
+    w_.gains(y, ko_, vo_);
+    gain_times_.push_back(t);
+    gain_values_.insert(gain_values_.end(), ko_.data(), ko_.data() + ko_.size());
+    gain_values_.insert(gain_values_.end(), vo_.data(), vo_.data() + vo_.size());
+  }
+  /// (vec Ko, vo) at the recorded times, in increasing time (the pass runs backward).
+  DenseTrajectory takeGains() {
+    const size_t dim = static_cast<size_t>(ko_.size() + vo_.size()), count = gain_times_.size();
+    if (count > 1 && gain_times_.front() > gain_times_.back()) {
+      std::reverse(gain_times_.begin(), gain_times_.end());
+      for (size_t i = 0, j = count - 1; i < j; ++i, --j)
+        std::swap_ranges(gain_values_.begin() + i * dim, gain_values_.begin() + (i + 1) * dim,
+                         gain_values_.begin() + j * dim);
+    }
+    DenseTrajectory gains(static_cast<int>(dim), DenseTrajectory::Interpolation::kLinear);
+    gains.assign(std::move(gain_times_), std::move(gain_values_), {});
+    return gains;
+  }
   int dimension() const override { return w_.packed() + n_; }
   bool rhs(double t, const Vector& y, Vector& ydot) override {
     w_.at(t);
@@ -467,20 +492,22 @@ class DescentRiccati : public OdeSystem {
   int n_;
   Matrix ko_, pdot_, ap_, rko_, ar_;
   Vector vo_, rvo_;
+  bool record_gains_;
+  std::vector<double> gain_times_, gain_values_;
 };
 
-// z' = A z + B v, v = -Ko z - vo with (Ko, vo) from the stored Riccati solution;
+// z' = A z + B v, v = -Ko z - vo with (Ko, vo) as the Riccati pass recorded them;
 // quadrature a'z + b'v. Records v and its rate at every step.
 class DescentState : public OdeSystem {
  public:
-  DescentState(DescentWeights& weights, const DenseTrajectory& riccati)
-      : v_out(weights.local().problem().model->numInput()), w_(weights), riccati_(riccati), y_(riccati.dimension()) {}
-  int dimension() const override { return w_.local().problem().model->numState(); }
+  /// Sets Ko and vo at t (and local's linearization at t).
+  using Gains = std::function<void(double t, Matrix& ko, Vector& vo)>;
+  DescentState(LocalModel& local, Gains gains)
+      : v_out(local.problem().model->numInput()), local_(local), gains_(std::move(gains)) {}
+  int dimension() const override { return local_.problem().model->numState(); }
   void inputAt(double t, const Vector& z) {
     if (t != cached_time_) {  // rhs and quadrature share the gains at t
-      w_.at(t);
-      riccati_.evaluate(t, y_);
-      w_.gains(y_, ko_, vo_);
+      gains_(t, ko_, vo_);
       cached_time_ = t;
     }
     v_ = -vo_;
@@ -488,27 +515,27 @@ class DescentState : public OdeSystem {
   }
   bool rhs(double t, const Vector& z, Vector& zdot) override {
     inputAt(t, z);
-    w_.local().multiplyA(z, zdot);
-    w_.local().multiplyB(v_, bv_);
+    local_.multiplyA(z, zdot);
+    local_.multiplyB(v_, bv_);
     zdot += bv_;
     return true;
   }
   bool hasJacobian() const override { return true; }
   bool jacobian(double t, const Vector& z, Eigen::Ref<Matrix> jac) override {
     inputAt(t, z);
-    jac = w_.local().A - w_.local().B * ko_;
+    jac = local_.A - local_.B * ko_;
     return true;
   }
   int quadratureDimension() const override { return 1; }
   bool quadrature(double t, const Vector& z, Vector& integrand) override {
     inputAt(t, z);
     integrand.resize(1);
-    integrand[0] = w_.local().a.dot(z) + w_.local().b.dot(v_);
+    integrand[0] = local_.a.dot(z) + local_.b.dot(v_);
     return true;
   }
   void onStep(double t, const Vector& z, bool) override {
     // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time.
-    const double eps = 1e-6, start = w_.local().problem().start_time, end = w_.local().problem().end_time;
+    const double eps = 1e-6, start = local_.problem().start_time, end = local_.problem().end_time;
     const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
     inputAt(t_hi, z);
     const Vector v_hi = v_;
@@ -521,9 +548,9 @@ class DescentState : public OdeSystem {
   DenseTrajectory v_out;
 
  private:
-  DescentWeights& w_;
-  const DenseTrajectory& riccati_;
-  Vector y_, vo_, v_, bv_;
+  LocalModel& local_;
+  Gains gains_;
+  Vector vo_, v_, bv_;
   Matrix ko_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
@@ -567,9 +594,13 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   local.at(pb.end_time);
   const Vector r_end = local.cost().terminalGradient(local.x);
   DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity");
-  // Backward: Riccati and affine term, stored densely (the terminal boundary layer is
-  // resolved by the integrator's steps).
-  DescentRiccati riccati(weights);
+  // Backward: Riccati and affine term, kept at every step (the terminal boundary layer
+  // is resolved by the integrator's steps). Large systems (Adams steps: no dense
+  // Jacobian) keep only (Ko, vo), linear between steps; small ones (BDF, whose step
+  // control wants a smooth right-hand side in the forward pass) keep (P, r) with
+  // derivatives: the arm took 34 % more instructions with the linear record.
+  const bool record_gains = !options.riccati_integration.stiff;
+  DescentRiccati riccati(weights, record_gains);
   Vector y_end(riccati.dimension());
   packSymmetric(weights.terminal(), y_end.head(packedSize(n)));
   y_end.tail(n) = r_end;
@@ -579,14 +610,32 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
     settings.max_steps = max_riccati_steps;
     settings.prorated_budget_floor = options.newton_riccati_budget_floor;
   }
-  DenseTrajectory riccati_solution;
-  IntegrationOutcome run =
-      integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings, &riccati_solution, cancel);
+  DenseTrajectory riccati_solution, recorded_gains;
+  IntegrationOutcome run = integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings,
+                                                record_gains ? nullptr : &riccati_solution, cancel);
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;
   // Forward: the direction and Dh . zeta.
-  DescentState state(weights, riccati_solution);
+  const int nu = pb.model->numInput();
+  Vector y(record_gains ? nu * n + nu : riccati.dimension());
+  DescentState::Gains gains;
+  if (record_gains) {
+    recorded_gains = riccati.takeGains();
+    gains = [&](double t, Matrix& ko, Vector& vo) {
+      local.at(t);
+      recorded_gains.evaluate(t, y);
+      ko = Eigen::Map<const Matrix>(y.data(), nu, n);
+      vo = y.tail(nu);
+    };
+  } else {
+    gains = [&](double t, Matrix& ko, Vector& vo) {
+      weights.at(t);
+      riccati_solution.evaluate(t, y);
+      weights.gains(y, ko, vo);
+    };
+  }
+  DescentState state(local, gains);
   settings.blow_up_bound = options.state_integration.blow_up_bound;
   settings.report_every_step = options.state_integration.report_every_step;
   run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);

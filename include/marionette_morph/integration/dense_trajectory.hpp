@@ -29,7 +29,8 @@ class DenseTrajectory {
 
   void clear() { times_.clear(); values_.clear(); derivatives_.clear(); }
   /// Takes over knots built elsewhere (times strictly increasing; values and
-  /// derivatives knot after knot): no copy.
+  /// derivatives knot after knot; with linear interpolation the derivatives may be
+  /// empty): no copy.
   void assign(std::vector<double>&& times, std::vector<double>&& values, std::vector<double>&& derivatives);
   /// Appends a knot; t must exceed the last knot time (a knot at the same time
   /// replaces the last one).
