@@ -75,9 +75,12 @@ optimizer:
   # puppet's convergence tolerance is 1e-5 of the cost.
   linearization_spacing: 0.005
   tolerance: 1.0e-5
-  # The puppet's states and costs are far from zero: an absolute tolerance of 1e-8 (the
-  # default 1e-10 serves tiny arm costs) saves a third of the projections' steps.
-  state_integration: {absolute_tolerance: 1.0e-8}
+  # The puppet's states and costs are far from zero: an absolute tolerance of 1e-7 (the
+  # default 1e-10 serves tiny arm costs) on the iterates' projections. 1e-8 saved a third
+  # of the steps against 1e-10; 1e-7 another 30 % of the line search (10 s CMU window:
+  # 48 s -> 38 s, same cost to 0.02 %). The reported result is re-projected at the
+  # tight output tolerances either way.
+  state_integration: {absolute_tolerance: 1.0e-7}
   # A firmer projection than the default (input weight x10): on the 10 s CMU window the
   # steepest iterations take longer steps (cost 1569 after 5 iterations against 3409).
   regulator_input_scale: 1.0
