@@ -10,7 +10,8 @@ endif()
 add_compile_options(-Wall -Wextra)
 # The optimizer is dense small linear algebra (Eigen) and dual numbers: code for the
 # CPU it is built on (AVX2/FMA or wider) runs the puppet's Riccati equations and
-# derivatives about 1.8x faster than baseline x86-64. The package is built from source
+# derivatives faster than baseline x86-64 (the puppet's 0.25 s window 0.85 -> 0.65 s, the
+# arm -10 % instructions). The package is built from source
 # where it runs; for binaries that must run on other CPUs, configure with
 # -DMARIONETTE_MORPH_NATIVE_ARCH=OFF. (Every Eigen-using translation unit gets the same
 # flags; no Eigen object crosses into a library built otherwise.)
@@ -20,7 +21,7 @@ if(MARIONETTE_MORPH_NATIVE_ARCH)
   check_cxx_compiler_flag(-march=native MARIONETTE_MORPH_HAS_MARCH_NATIVE)
   if(MARIONETTE_MORPH_HAS_MARCH_NATIVE)
     # Without AVX-512: Eigen's AVX-512 kernels trip GCC 12's -Wmaybe-uninitialized in
-    # its own intrinsics headers, and for 80 x 80 matrices AVX2 does as well.
+    # its own intrinsics headers (measured: AVX-512 about 20 % faster on the puppet).
     add_compile_options(-march=native -mno-avx512f)
   endif()
 endif()

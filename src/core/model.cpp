@@ -178,19 +178,23 @@ void computeDynamics(const Model& model, ModelData& data, const Vector& x, const
 }
 
 namespace {
-/// phi and phi_dot of every string at (q, qdot); either output may be null.
-void stringResiduals(const Model& model, const Vector& q, const Vector& qdot, Vector* phi, Vector* phi_dot) {
-  const Vector zero = Vector::Zero(q.size());
-  detail::BodyKinematics<double> k;
+/// phi and phi_dot of every string at (q, qdot), and d phi / d q, from one kinematics
+/// pass; any output may be null.
+void stringResiduals(const Model& model, const Vector& q, const Vector& qdot, Vector* phi, Vector* phi_dot,
+                     Matrix* jac = nullptr) {
+  thread_local Vector zero;
+  thread_local detail::BodyKinematics<double> k;
+  zero.setZero(q.size());
   detail::forwardKinematics<double>(model, q, qdot, zero, k);
   if (phi) phi->resize(model.numStrings());
   if (phi_dot) phi_dot->resize(model.numStrings());
-  for (int s = 0; s < model.numStrings(); ++s) {
+  for (int s = 0; s < model.numStrings() && (phi || phi_dot); ++s) {
     const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
     const Vector3 d = p.hook - p.anchor;
     if (phi) (*phi)[s] = d.norm() - p.length;
     if (phi_dot) (*phi_dot)[s] = d.normalized().dot(p.hook_vel - p.anchor_vel) - p.length_vel;
   }
+  if (jac) *jac = detail::constraintJacobian(model, q, k);
 }
 }  // namespace
 
@@ -207,10 +211,9 @@ Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vec
 }
 
 Matrix constraintJacobian(const Model& model, const Vector& q) {
-  thread_local detail::BodyKinematics<double> k;
-  const Vector zero = Vector::Zero(q.size());
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
-  return detail::constraintJacobian(model, q, k);
+  Matrix jac;
+  stringResiduals(model, q, Vector::Zero(q.size()), nullptr, nullptr, &jac);
+  return jac;
 }
 
 namespace detail {
@@ -240,31 +243,16 @@ Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinemat
 }
 }  // namespace detail
 
-namespace {
-/// phi(q) and, when `jac` is given, d phi / d q, from one position kinematics pass.
-void stringResidualAndJacobian(const Model& model, const Vector& q, Vector& phi, Matrix* jac) {
-  thread_local detail::BodyKinematics<double> k;
-  thread_local Vector zero;
-  zero.setZero(q.size());
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
-  phi.resize(model.numStrings());
-  for (int s = 0; s < model.numStrings(); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
-    phi[s] = (p.hook - p.anchor).norm() - p.length;
-  }
-  if (jac) *jac = detail::constraintJacobian(model, q, k);
-}
-}  // namespace
-
 bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int max_iterations) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   if (model.numStrings() == 0) return true;
   Vector q = x.head(nq);
+  const Vector at_rest = Vector::Zero(nq);  // positions only
   // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
   // corrections inside an integration are tiny), refreshed when it does not.
   Vector phi;
   Matrix jac;
-  stringResidualAndJacobian(model, q, phi, &jac);
+  stringResiduals(model, q, at_rest, &phi, nullptr, &jac);
   Eigen::LDLT<Matrix> normal(jac.leftCols(nd) * jac.leftCols(nd).transpose());
   bool jacobian_at_q = true, converged = false;
   for (int it = 0; it < max_iterations; ++it) {
@@ -276,7 +264,7 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
     q.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(phi);
     // Full Gauss-Newton while far off (quadratic convergence), simplified near.
     jacobian_at_q = before > 1e-6;
-    stringResidualAndJacobian(model, q, phi, jacobian_at_q ? &jac : nullptr);
+    stringResiduals(model, q, at_rest, &phi, nullptr, jacobian_at_q ? &jac : nullptr);
     if (!jacobian_at_q && phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
       jac = constraintJacobian(model, q);
       jacobian_at_q = true;
@@ -285,7 +273,7 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   }
   if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
   if (!jacobian_at_q) {  // the configuration moved: the velocity constraint needs its Jacobian
-    stringResidualAndJacobian(model, q, phi, &jac);
+    stringResiduals(model, q, at_rest, &phi, nullptr, &jac);
     normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
   }
   x.head(nq) = q;

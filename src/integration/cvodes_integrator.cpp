@@ -361,12 +361,9 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   }
   if (record) {
     if (direction < 0) {
-      const size_t count = knot_t.size();
       std::reverse(knot_t.begin(), knot_t.end());
-      for (size_t i = 0, j = count - 1; i < j; ++i, --j) {
-        std::swap_ranges(knot_y.begin() + i * n, knot_y.begin() + (i + 1) * n, knot_y.begin() + j * n);
-        std::swap_ranges(knot_d.begin() + i * n, knot_d.begin() + (i + 1) * n, knot_d.begin() + j * n);
-      }
+      reverseBlocks(knot_y, n);
+      reverseBlocks(knot_d, n);
     }
     record->assign(std::move(knot_t), std::move(knot_y), std::move(knot_d));
   }

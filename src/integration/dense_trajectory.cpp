@@ -14,6 +14,12 @@ int findSegment(const std::vector<double>& times, double t, int hint) {
   return std::clamp(static_cast<int>(it - times.begin()) - 1, 0, n - 2);
 }
 
+void reverseBlocks(std::vector<double>& values, size_t block) {
+  const size_t count = block == 0 ? 0 : values.size() / block;
+  for (size_t i = 0, j = count - 1; count > 1 && i < j; ++i, --j)
+    std::swap_ranges(values.begin() + i * block, values.begin() + (i + 1) * block, values.begin() + j * block);
+}
+
 void DenseTrajectory::assign(std::vector<double>&& times, std::vector<double>&& values,
                              std::vector<double>&& derivatives) {
   const size_t n = static_cast<size_t>(dimension_);

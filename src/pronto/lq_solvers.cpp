@@ -443,12 +443,10 @@ class DescentRiccati : public OdeSystem {
   }
   /// (vec Ko, vo) at the recorded times, in increasing time (the pass runs backward).
   DenseTrajectory takeGains() {
-    const size_t dim = static_cast<size_t>(ko_.size() + vo_.size()), count = gain_times_.size();
-    if (count > 1 && gain_times_.front() > gain_times_.back()) {
+    const size_t dim = static_cast<size_t>(ko_.size() + vo_.size());
+    if (gain_times_.size() > 1 && gain_times_.front() > gain_times_.back()) {
       std::reverse(gain_times_.begin(), gain_times_.end());
-      for (size_t i = 0, j = count - 1; i < j; ++i, --j)
-        std::swap_ranges(gain_values_.begin() + i * dim, gain_values_.begin() + (i + 1) * dim,
-                         gain_values_.begin() + j * dim);
+      reverseBlocks(gain_values_, dim);
     }
     DenseTrajectory gains(static_cast<int>(dim), DenseTrajectory::Interpolation::kLinear);
     gains.assign(std::move(gain_times_), std::move(gain_values_), {});

@@ -57,6 +57,10 @@ class DenseTrajectory {
   mutable int last_segment_ = 0;  // cache for monotone queries (not thread-shared)
 };
 
+/// Reverses the order of consecutive blocks of `block` values (knots recorded, knot
+/// after knot, by a backward pass).
+void reverseBlocks(std::vector<double>& values, size_t block);
+
 /// Index k of the segment [times[k], times[k+1]] containing t (clamped), starting the
 /// search from a hint.
 int findSegment(const std::vector<double>& times, double t, int hint);
