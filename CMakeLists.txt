@@ -110,6 +110,8 @@ find_package(benchmark QUIET)
 if(benchmark_FOUND)
   add_executable(bench_morph benchmark/bench_morph.cpp)
   target_link_libraries(bench_morph marionette_morph_core benchmark::benchmark)
+  add_executable(bench_model benchmark/bench_model.cpp)
+  target_link_libraries(bench_model marionette_morph_core benchmark::benchmark)
 endif()
 
 install(TARGETS marionette_morph_core marionette_morph_ros morph morph_server marionette_controller morph_client

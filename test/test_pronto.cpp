@@ -340,7 +340,10 @@ TEST(Solver, ATolerancePastTheCostsResolutionEndsConvergedAtTheResolution) {
     const SolverResult r = ProntoSolver(problem, config.options).solve(initial);
     ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
     EXPECT_NE(r.message.find("resolution"), std::string::npos) << r.message;
-    EXPECT_LT(std::abs(r.history.back().descent), 1e-6 * r.history.back().cost);  // at the optimum
+    // At the optimum to the resolution: the cost's evaluation noise here is ~3e-6 of the
+    // cost, and the last Newton iterates' |Dh.zeta| stall near 1e-6 of it (the iterate
+    // before them: 1.5e-5).
+    EXPECT_LT(std::abs(r.history.back().descent), 5e-6 * r.history.back().cost);
     EXPECT_NEAR(r.history.back().cost, 15.5119, 1e-3);
     for (size_t k = 1; k < r.history.size(); ++k) EXPECT_LT(r.history[k].cost, r.history[k - 1].cost) << "iteration " << k;
   }

@@ -92,6 +92,7 @@ ModelData::ModelData(const Model& model) {
   kkt = Matrix::Zero(ny, ny);
   kkt_lu = Eigen::PartialPivLU<Matrix>(ny);
   acc_mult = Vector::Zero(ny);
+  constraint_jacobian = Matrix::Zero(model.numStrings(), model.numConfiguration());
   residual_jacobian = Matrix::Zero(ny, nx + nu);
 }
 
@@ -133,22 +134,21 @@ void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eige
 void solveAccelerations(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), ns = model.numStrings();
   thread_local Vector q, qd, qdd, lambda, r0;
+  thread_local BodyKinematics<double> k;
+  Matrix& jac = data.constraint_jacobian;
   q = x.head(nq);
   qd = x.tail(nq);
   qdd.resize(nq);
   qdd.head(nd).setZero();
   qdd.tail(nq - nd) = u;
   lambda.setZero(ns);
-  inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0);
+  inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r0, k);
   // The residual is K (q_dyn_ddot, lambda) + r0 with K = [M_dd, -J_d'; J_d, 0]: the
   // dynamic block of the mass matrix and the constraint Jacobian's dynamic columns, both
-  // from one position-only kinematics pass.
-  thread_local BodyKinematics<double> k;
-  const Vector zero = Vector::Zero(nq);
-  forwardKinematics<double>(model, q, zero, zero, k);
+  // from the bodies' positions of the same kinematics pass.
   dynamicMassMatrix(model, k, data.kkt.topLeftCorner(nd, nd));
   if (ns > 0) {
-    const Matrix jac = constraintJacobian(model, q, k);
+    constraintJacobian(model, q, k, jac);
     data.kkt.topRightCorner(nd, ns) = -jac.leftCols(nd).transpose();
     data.kkt.bottomLeftCorner(ns, nd) = jac.leftCols(nd);
     data.kkt.bottomRightCorner(ns, ns).setZero();
@@ -163,7 +163,8 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
                      "': the string constraints are singular at this configuration (a string "
                      "cannot act on the joints, e.g. a straight arm under a vertical string)");
   }
-  data.acc_mult = data.kkt_lu.solve(-r0);
+  r0 = -r0;
+  data.acc_mult = data.kkt_lu.solve(r0);
 }
 }  // namespace detail
 
@@ -185,22 +186,24 @@ void stringResiduals(const Model& model, const Vector& q, const Vector& qdot, Ve
   thread_local Vector zero;
   thread_local detail::BodyKinematics<double> k;
   zero.setZero(q.size());
-  detail::forwardKinematics<double>(model, q, qdot, zero, k);
+  detail::forwardKinematics<double>(model, q, qdot, zero, k, phi_dot != nullptr);
   if (phi) phi->resize(model.numStrings());
   if (phi_dot) phi_dot->resize(model.numStrings());
-  for (int s = 0; s < model.numStrings() && (phi || phi_dot); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
-    const Vector3 d = p.hook - p.anchor;
-    if (phi) (*phi)[s] = d.norm() - p.length;
-    if (phi_dot) (*phi_dot)[s] = d.normalized().dot(p.hook_vel - p.anchor_vel) - p.length_vel;
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const Vector3 d = detail::hookPosition(model, s, k) - detail::anchorPosition(model, s, q);
+    if (phi) (*phi)[s] = d.norm() - q[model.stringLengthIndex(s)];
+    if (phi_dot) {
+      const auto p = detail::stringPoints<double>(model, s, k, q, qdot, zero);
+      (*phi_dot)[s] = d.normalized().dot(p.hook_vel - p.anchor_vel) - p.length_vel;
+    }
   }
-  if (jac) *jac = detail::constraintJacobian(model, q, k);
+  if (jac) detail::constraintJacobian(model, q, k, *jac);
 }
 }  // namespace
 
 Vector constraintResidual(const Model& model, const Vector& q) {
   Vector phi;
-  stringResiduals(model, q, Vector::Zero(q.size()), &phi, nullptr);
+  stringResiduals(model, q, q, &phi, nullptr);
   return phi;
 }
 
@@ -212,26 +215,24 @@ Vector constraintVelocityResidual(const Model& model, const Vector& q, const Vec
 
 Matrix constraintJacobian(const Model& model, const Vector& q) {
   Matrix jac;
-  stringResiduals(model, q, Vector::Zero(q.size()), nullptr, nullptr, &jac);
+  stringResiduals(model, q, q, nullptr, nullptr, &jac);
   return jac;
 }
 
 namespace detail {
-Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k) {
+void constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k, Matrix& jac) {
   // Per string the chain from its hook's body to the root:
   // d hook / d q_j = axis_j x (hook - origin_j) (revolute) or axis_j (prismatic), and
   // phi = |hook - anchor| - length has d phi = n . (d hook - d anchor) - d length.
-  const int nq = model.numConfiguration();
-  Matrix jac = Matrix::Zero(model.numStrings(), nq);
-  const Vector zero = Vector::Zero(nq);
+  jac.setZero(model.numStrings(), model.numConfiguration());
   const auto& bodies = model.description().bodies;
   for (int s = 0; s < model.numStrings(); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
-    const Vector3 n = (p.hook - p.anchor).normalized();
+    const Vector3 hook = hookPosition(model, s, k);
+    const Vector3 n = (hook - anchorPosition(model, s, q)).normalized();
     for (int i = model.stringBody(s); i >= 0; i = bodies[i].parent) {
       const int var = model.bodyVariable(i);
       if (var < 0) continue;
-      if (bodies[i].joint_type == JointType::kRevolute) jac(s, var) += n.dot(k.axis[i].cross(p.hook - k.origin[i]));
+      if (bodies[i].joint_type == JointType::kRevolute) jac(s, var) += n.dot(k.axis[i].cross(hook - k.origin[i]));
       else if (bodies[i].joint_type == JointType::kPrismatic) jac(s, var) += n.dot(k.axis[i]);
     }
     const std::array<int, 3>& anchor = model.stringAnchorIndex(s);
@@ -239,66 +240,72 @@ Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinemat
       if (anchor[a] >= 0) jac(s, anchor[a]) -= n[a];
     jac(s, model.stringLengthIndex(s)) -= 1.0;
   }
-  return jac;
 }
 }  // namespace detail
 
 bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int max_iterations) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   if (model.numStrings() == 0) return true;
-  Vector q = x.head(nq);
-  const Vector at_rest = Vector::Zero(nq);  // positions only
+  // Per-thread workspace: this runs at every integrator step.
+  thread_local Vector q, phi, multiplier;
+  thread_local Matrix jac, normal_matrix;
+  thread_local Eigen::LDLT<Matrix> normal;
+  auto factorize = [&] {
+    normal_matrix.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
+    normal.compute(normal_matrix);
+  };
+  q = x.head(nq);
   // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
   // corrections inside an integration are tiny), refreshed when it does not.
-  Vector phi;
-  Matrix jac;
-  stringResiduals(model, q, at_rest, &phi, nullptr, &jac);
-  Eigen::LDLT<Matrix> normal(jac.leftCols(nd) * jac.leftCols(nd).transpose());
-  bool jacobian_at_q = true, converged = false;
+  stringResiduals(model, q, q, &phi, nullptr, &jac);
+  bool factorized = false, jacobian_at_q = true, converged = false;
   for (int it = 0; it < max_iterations; ++it) {
     const double before = phi.lpNorm<Eigen::Infinity>();
     if (before <= tolerance) {
       converged = true;
       break;
     }
-    q.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(phi);
+    if (!factorized) factorize();
+    factorized = true;
+    multiplier = normal.solve(phi);
+    q.head(nd).noalias() -= jac.leftCols(nd).transpose() * multiplier;
     // Full Gauss-Newton while far off (quadratic convergence), simplified near.
     jacobian_at_q = before > 1e-6;
-    stringResiduals(model, q, at_rest, &phi, nullptr, jacobian_at_q ? &jac : nullptr);
+    stringResiduals(model, q, q, &phi, nullptr, jacobian_at_q ? &jac : nullptr);
     if (!jacobian_at_q && phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
-      jac = constraintJacobian(model, q);
+      stringResiduals(model, q, q, nullptr, nullptr, &jac);
       jacobian_at_q = true;
     }
-    if (jacobian_at_q) normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+    if (jacobian_at_q) factorized = false;
   }
   if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
   if (!jacobian_at_q) {  // the configuration moved: the velocity constraint needs its Jacobian
-    stringResiduals(model, q, at_rest, &phi, nullptr, &jac);
-    normal.compute(jac.leftCols(nd) * jac.leftCols(nd).transpose());
+    stringResiduals(model, q, q, nullptr, nullptr, &jac);
+    factorized = false;
   }
+  if (!factorized) factorize();
   x.head(nq) = q;
   auto qd = x.tail(nq);
-  qd.head(nd) -= jac.leftCols(nd).transpose() * normal.solve(jac * qd);
+  phi.noalias() = jac * qd;  // phi_dot
+  multiplier = normal.solve(phi);
+  qd.head(nd).noalias() -= jac.leftCols(nd).transpose() * multiplier;
   return true;
 }
 
 void bodyPoses(const Model& model, const Vector& q, std::vector<Matrix3>& rotations, std::vector<Vector3>& origins) {
-  const Vector zero = Vector::Zero(q.size());
   detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  detail::forwardKinematics<double>(model, q, q, q, k, false);
   rotations = k.rotation;
   origins = k.origin;
 }
 
 std::vector<Vector3> drawingPoints(const Model& model, const Vector& q) {
-  const Vector zero = Vector::Zero(q.size());
   detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  detail::forwardKinematics<double>(model, q, q, q, k, false);
   std::vector<Vector3> points(k.origin.begin(), k.origin.end());
   for (int s = 0; s < model.numStrings(); ++s) {
-    const auto p = detail::stringPoints<double>(model, s, k, q, zero, zero);
-    points.push_back(p.hook);
-    points.push_back(p.anchor);
+    points.push_back(detail::hookPosition(model, s, k));
+    points.push_back(detail::anchorPosition(model, s, q));
   }
   return points;
 }

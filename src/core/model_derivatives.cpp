@@ -3,80 +3,73 @@
 // f's only nonlinear rows are the dynamic accelerations y = (q_dyn_ddot, lambda),
 // defined implicitly by r(y, z) = 0 with z = (q, qdot, u) and r linear in y:
 //   dy/dz = -K^-1 dr/dz,   K = dr/dy (the KKT matrix).
+// dr/dz is exact (dual numbers and the affine structure in u); the second derivatives
+// difference it.
 #include "marionette_morph/core/model.hpp"
 
-#include <unsupported/Eigen/AutoDiff>
 
+#include "dual.hpp"
 #include "residual.hpp"
 
 namespace marionette_morph {
 
 namespace {
-/// dr/dq into the first nq columns of data.residual_jacobian, `Chunk` directions per
-/// dual-number pass (4 for small models, 8 otherwise: no idle derivative lanes).
+/// dr/d(q, qdot) into the first 2 nq columns of data.residual_jacobian by forward-mode
+/// dual numbers, `Chunk` directions per pass (4 for small models, 8 otherwise: few idle
+/// derivative lanes). Exact: r is transcendental in q and a quadratic polynomial in qdot.
 template <int Chunk>
-void residualConfigurationJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
-                                   const Vector& qdd, const Vector& lambda) {
-  using Dual = Eigen::AutoDiffScalar<Eigen::Matrix<double, Chunk, 1>>;
+void residualStateJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
+                           const Vector& qdd, const Vector& lambda) {
+  using Dual = detail::Dual<Chunk>;
   using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
-  auto constant = [](const Vector& v) {
-    DualVector d(v.size());
-    for (int i = 0; i < v.size(); ++i) d[i] = Dual(v[i], Eigen::Matrix<double, Chunk, 1>::Zero());
-    return d;
+  auto constant = [](const Vector& v, DualVector& d) {
+    d.resize(v.size());
+    for (int i = 0; i < v.size(); ++i) d[i] = Dual(v[i]);
   };
+  thread_local DualVector q_ad, qd_ad, qdd_ad, lambda_ad, r;
+  thread_local detail::BodyKinematics<Dual> kinematics;
+  constant(q, q_ad);
+  constant(qd, qd_ad);
+  constant(qdd, qdd_ad);
+  constant(lambda, lambda_ad);
   const int nq = static_cast<int>(q.size()), ny = static_cast<int>(data.residual_jacobian.rows());
-  DualVector q_ad = constant(q);
-  const DualVector qd_ad = constant(qd), qdd_ad = constant(qdd), lambda_ad = constant(lambda);
-  DualVector r;
-  for (int first = 0; first < nq; first += Chunk) {
-    const int count = std::min(Chunk, nq - first);
-    for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 1.0;
-    detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r);
+  // Direction j < nq seeds q_j, j >= nq seeds qdot_(j - nq).
+  auto seed = [&](int j) -> Dual& { return j < nq ? q_ad[j] : qd_ad[j - nq]; };
+  for (int first = 0; first < 2 * nq; first += Chunk) {
+    const int count = std::min(Chunk, 2 * nq - first);
+    for (int c = 0; c < count; ++c) seed(first + c).d[c] = 1.0;
+    detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r, kinematics);
     for (int row = 0; row < ny; ++row)
-      data.residual_jacobian.block(row, first, 1, count) = r[row].derivatives().head(count).transpose();
-    for (int c = 0; c < count; ++c) q_ad[first + c].derivatives()[c] = 0.0;
+      for (int c = 0; c < count; ++c) data.residual_jacobian(row, first + c) = r[row].d[c];
+    for (int c = 0; c < count; ++c) seed(first + c).d[c] = 0.0;
   }
 }
 }  // namespace
 
 // dr/dz column blocks:
-//  - q: forward-mode dual numbers, kChunk directions per pass (r is transcendental in q);
-//  - qdot: central differences with unit steps, exact because r is a quadratic
-//    polynomial in qdot (velocity-product and damping terms);
-//  - u: one-sided differences, exact because r is affine in u.
+//  - (q, qdot): forward-mode dual numbers;
+//  - u: the string rows' phi_ddot = J qdd + ... is affine in the kinematic accelerations
+//    with their constraint-Jacobian columns as coefficients; the joint rows do not see u.
 void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
-  const int nx = model.numState(), nu = model.numInput();
-  computeDynamics(model, data, x, u);  // also factorizes K and solves y
-  const Vector q = x.head(nq), lambda = data.multipliers;
-  Vector qd = x.tail(nq), qdd(nq);
+  const int nx = model.numState(), nu = model.numInput(), ns = model.numStrings();
+  computeDynamics(model, data, x, u);  // also factorizes K, solves y and keeps the constraint Jacobian
+  thread_local Vector q, qd, qdd;
+  q = x.head(nq);
+  qd = x.tail(nq);
+  qdd.resize(nq);
   qdd << data.acc_mult.head(nd), u;
-  // q directions.
-  if (nq <= 4) residualConfigurationJacobian<4>(model, data, q, qd, qdd, lambda);
-  else residualConfigurationJacobian<8>(model, data, q, qd, qdd, lambda);
-  Vector r_plus, r_minus;
-  for (int j = 0; j < nq; ++j) {
-    const double saved = qd[j];
-    qd[j] = saved + 1.0;
-    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_plus);
-    qd[j] = saved - 1.0;
-    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_minus);
-    qd[j] = saved;
-    data.residual_jacobian.col(nq + j) = 0.5 * (r_plus - r_minus);
-  }
-  detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_minus);
-  for (int j = 0; j < nu; ++j) {
-    qdd[nd + j] += 1.0;
-    detail::inverseDynamicsResidual<double>(model, q, qd, qdd, lambda, r_plus);
-    qdd[nd + j] -= 1.0;
-    data.residual_jacobian.col(nx + j) = r_plus - r_minus;
-  }
-  const Matrix dy_dz = -data.kkt_lu.solve(data.residual_jacobian);
+  if (2 * nq <= 4) residualStateJacobian<4>(model, data, q, qd, qdd, data.multipliers);
+  else residualStateJacobian<8>(model, data, q, qd, qdd, data.multipliers);
+  data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
+  data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
+  thread_local Matrix dy_dz;
+  dy_dz = data.kkt_lu.solve(data.residual_jacobian);  // dy/dz = -dy_dz
   data.A.setZero();
   data.B.setZero();
   data.A.topRightCorner(nq, nq).setIdentity();
-  data.A.block(nq, 0, nd, nx) = dy_dz.topLeftCorner(nd, nx);
-  data.B.block(nq, 0, nd, nu) = dy_dz.block(0, nx, nd, nu);
+  data.A.block(nq, 0, nd, nx) = -dy_dz.topLeftCorner(nd, nx);
+  data.B.block(nq, 0, nd, nu) = -dy_dz.block(0, nx, nd, nu);
   data.B.bottomRows(nu).setIdentity();
 }
 

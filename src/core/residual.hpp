@@ -47,63 +47,66 @@ struct BodyKinematics {
 };
 
 /// Forward pass. qdd holds the full configuration acceleration (dynamic then
-/// kinematic); only the dynamic part enters the bodies. Pass velocities/accelerations
-/// as zero vectors for pure position kinematics.
+/// kinematic); only the dynamic part enters the bodies. With `rates` false only the
+/// positions (rotation, origin, axis) are computed and qd, qdd are not read.
 template <class S>
 void forwardKinematics(const Model& model, const VecX<S>& q, const VecX<S>& qd,
-                       const VecX<S>& qdd, BodyKinematics<S>& k) {
+                       const VecX<S>& qdd, BodyKinematics<S>& k, bool rates = true) {
   const int nb = model.numBodies();
   k.rotation.resize(nb);
   k.origin.resize(nb);
-  k.omega.resize(nb);
-  k.velocity.resize(nb);
-  k.alpha.resize(nb);
-  k.acceleration.resize(nb);
   k.axis.resize(nb);
+  if (rates) {
+    k.omega.resize(nb);
+    k.velocity.resize(nb);
+    k.alpha.resize(nb);
+    k.acceleration.resize(nb);
+  }
   for (int i = 0; i < nb; ++i) {
     const BodyDescription& b = model.description().bodies[i];
-    Mat3<S> r_parent = Mat3<S>::Identity();
-    Vec3<S> p_parent = Vec3<S>::Zero(), w_p = Vec3<S>::Zero(), v_p = Vec3<S>::Zero(),
-            al_p = Vec3<S>::Zero(), a_p = Vec3<S>::Zero();
-    if (b.parent >= 0) {
-      r_parent = k.rotation[b.parent];
-      p_parent = k.origin[b.parent];
-      w_p = k.omega[b.parent];
-      v_p = k.velocity[b.parent];
-      al_p = k.alpha[b.parent];
-      a_p = k.acceleration[b.parent];
-    }
-    const Mat3<S> r_joint = r_parent * b.joint_rotation.cast<S>();
+    const bool root = b.parent < 0;
+    const Mat3<S> r_joint = root ? Mat3<S>(b.joint_rotation.cast<S>())
+                                 : Mat3<S>(k.rotation[b.parent] * b.joint_rotation.cast<S>());
     const Vec3<S> axis = r_joint * b.joint_axis.cast<S>();
-    Vec3<S> origin = p_parent + r_parent * b.joint_origin.cast<S>();
+    const Vec3<S> rel_fixed = root ? Vec3<S>(b.joint_origin.cast<S>())
+                                   : Vec3<S>(k.rotation[b.parent] * b.joint_origin.cast<S>());
     const int var = model.bodyVariable(i);
     const S qi = var >= 0 ? q[var] : S(0.0);
+    // rel: joint origin relative to the parent's origin (world frame).
+    Vec3<S> rel = rel_fixed;
+    if (b.joint_type == JointType::kRevolute) {
+      k.rotation[i] = r_joint * axisRotation<S>(b.joint_axis, qi);
+    } else {
+      k.rotation[i] = r_joint;
+      if (b.joint_type == JointType::kPrismatic) rel += axis * qi;
+    }
+    k.origin[i] = root ? rel : Vec3<S>(k.origin[b.parent] + rel);
+    k.axis[i] = axis;
+    if (!rates) continue;
     const S qdi = var >= 0 ? qd[var] : S(0.0);
     const S qddi = var >= 0 ? qdd[var] : S(0.0);
-    Mat3<S> rot = r_joint;
-    if (b.joint_type == JointType::kRevolute) {
-      rot = r_joint * axisRotation<S>(b.joint_axis, qi);
-    } else if (b.joint_type == JointType::kPrismatic) {
-      origin += axis * qi;
+    if (root) {
+      k.omega[i].setZero();
+      k.velocity[i].setZero();
+      k.alpha[i].setZero();
+      k.acceleration[i].setZero();
+    } else {
+      const Vec3<S>& w_p = k.omega[b.parent];
+      const Vec3<S>& al_p = k.alpha[b.parent];
+      k.omega[i] = w_p;
+      k.alpha[i] = al_p;
+      k.velocity[i] = k.velocity[b.parent] + w_p.cross(rel);
+      k.acceleration[i] = k.acceleration[b.parent] + al_p.cross(rel) + w_p.cross(w_p.cross(rel));
     }
-    const Vec3<S> rel = origin - p_parent;
-    Vec3<S> w = w_p, al = al_p;
-    Vec3<S> v = v_p + w_p.cross(rel);
-    Vec3<S> a = a_p + al_p.cross(rel) + w_p.cross(w_p.cross(rel));
     if (b.joint_type == JointType::kRevolute) {
-      w += axis * qdi;
-      al += axis * qddi + w_p.cross(axis) * qdi;
+      if (!root) k.alpha[i] += k.omega[b.parent].cross(axis) * qdi;
+      k.omega[i] += axis * qdi;
+      k.alpha[i] += axis * qddi;
     } else if (b.joint_type == JointType::kPrismatic) {
-      v += axis * qdi;
-      a += axis * qddi + S(2.0) * w_p.cross(axis) * qdi;
+      k.velocity[i] += axis * qdi;
+      k.acceleration[i] += axis * qddi;
+      if (!root) k.acceleration[i] += S(2.0) * k.omega[b.parent].cross(axis) * qdi;
     }
-    k.rotation[i] = rot;
-    k.origin[i] = origin;
-    k.omega[i] = w;
-    k.velocity[i] = v;
-    k.alpha[i] = al;
-    k.acceleration[i] = a;
-    k.axis[i] = axis;
   }
 }
 
@@ -114,6 +117,21 @@ struct StringPoints {
   S length, length_vel, length_acc;
 };
 
+/// Hook (from the bodies' positions in k) and anchor of string s, world frame (m).
+template <class S>
+Vec3<S> hookPosition(const Model& model, int s, const BodyKinematics<S>& k) {
+  const int b = model.stringBody(s);
+  return k.origin[b] + k.rotation[b] * model.description().strings[s].hook_offset.cast<S>();
+}
+inline Vector3 anchorPosition(const Model& model, int s, const Vector& q) {
+  Vector3 anchor = model.description().strings[s].anchor_constants;
+  const std::array<int, 3>& idx = model.stringAnchorIndex(s);
+  for (int a = 0; a < 3; ++a)
+    if (idx[a] >= 0) anchor[a] = q[idx[a]];
+  return anchor;
+}
+
+/// Needs the rates in k (forwardKinematics with rates).
 template <class S>
 StringPoints<S> stringPoints(const Model& model, int s, const BodyKinematics<S>& k,
                              const VecX<S>& q, const VecX<S>& qd, const VecX<S>& qdd) {
@@ -144,15 +162,15 @@ StringPoints<S> stringPoints(const Model& model, int s, const BodyKinematics<S>&
 }
 
 /// The residual r (size nd + ns). qdd is the full configuration acceleration:
-/// (q_dyn_ddot, u). lambda: string multipliers.
+/// (q_dyn_ddot, u). lambda: string multipliers. Leaves the bodies' kinematics at
+/// (q, qd, qdd) in k.
 template <class S>
 void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>& qd,
-                             const VecX<S>& qdd, const VecX<S>& lambda, VecX<S>& r) {
+                             const VecX<S>& qdd, const VecX<S>& lambda, VecX<S>& r, BodyKinematics<S>& k) {
   using std::sqrt;
   const int nb = model.numBodies(), nd = model.numDynamic(), ns = model.numStrings();
   const double beta = model.description().baumgarte_rate;
   // Per-thread scratch: no allocation once warm (this runs in every integrator step).
-  thread_local BodyKinematics<S> k;
   thread_local std::vector<Vec3<S>> force, moment;
   forwardKinematics(model, q, qd, qdd, k);
   r.resize(nd + ns);
@@ -202,13 +220,20 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
   }
 }
 
+template <class S>
+void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>& qd,
+                             const VecX<S>& qdd, const VecX<S>& lambda, VecX<S>& r) {
+  thread_local BodyKinematics<S> k;
+  inverseDynamicsResidual(model, q, qd, qdd, lambda, r, k);
+}
+
 /// The dynamic-dynamic block of the mass matrix (nd x nd, into `mass`) from the bodies'
 /// position kinematics `k` (forwardKinematics at q with zero rates).
 void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eigen::Ref<Matrix> mass);
 
-/// The constraint Jacobian d phi / d q (strings x nq) from the position kinematics `k`
-/// at q (see constraintJacobian(model, q)).
-Matrix constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k);
+/// The constraint Jacobian d phi / d q (strings x nq, into jac) from the bodies'
+/// positions in `k` at q (see constraintJacobian(model, q)).
+void constraintJacobian(const Model& model, const Vector& q, const BodyKinematics<double>& k, Matrix& jac);
 
 /// Solves the KKT system for (q_dyn_ddot, lambda) at (x, u) into data.acc_mult,
 /// leaving the factorized KKT matrix in data (defined in model.cpp).

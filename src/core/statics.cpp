@@ -9,9 +9,8 @@
 namespace marionette_morph {
 
 double potentialEnergy(const Model& model, const Vector& q) {
-  const Vector zero = Vector::Zero(q.size());
   detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, zero, zero, k);
+  detail::forwardKinematics<double>(model, q, q, q, k, false);
   const Vector3& g = model.description().gravity;
   double v = 0.0;
   for (int i = 0; i < model.numBodies(); ++i) {

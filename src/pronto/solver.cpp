@@ -244,6 +244,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (report.method == DescentMethod::kSteepest && !result.history.empty() && result.history.back().step > 0.0)
       gamma = std::min(1.0, result.history.back().step / options_.armijo_beta);
     std::string last_failure;
+    // |observed - predicted| cost of the last (smallest) trial: the local model (Newton:
+    // h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta) is exact to
+    // O(gamma^2) there, so what remains is the evaluation noise.
+    double trial_deviation = 0.0;
     std::optional<TrialCopies> copies;
     if (options_.threads >= 2 && options_.max_line_search_trials >= 2)
       copies.emplace(problem_, result.trajectory, direction, regulator);
@@ -256,6 +260,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         last_failure = candidate.message;
         return false;
       }
+      const double curvature = report.method == DescentMethod::kNewton ? 0.5 * g * g : 0.0;
+      trial_deviation = std::abs(candidate.cost - (result.cost + direction.descent * (g - curvature)));
       if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
       current = std::move(candidate);
       gamma = g;
@@ -266,10 +272,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
              0.1 * options_.state_integration.relative_tolerance * std::abs(result.cost);
     };
     // A search that reaches the noise measures it: the iterate re-projected with this
-    // iteration's regulator (its cost so far came from the previous one's). If that
-    // difference is as large as the decrease the direction promises (|Dh.zeta| / 2 for
-    // a full Newton step), the cost cannot resolve further progress: converged to the
-    // cost's resolution (said so in the message), not a failed search.
+    // iteration's regulator (its cost so far came from the previous one's), and the last
+    // trial's deviation from the local model. If either is as large as the decrease the
+    // direction promises (|Dh.zeta| / 2 for a full Newton step), the cost cannot resolve
+    // further progress: converged to the cost's resolution (said so in the message), not
+    // a failed search.
     double resolution = -1.0;
     for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
       if (below_noise(gamma)) {
@@ -279,7 +286,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
           emit();
           return finish(SolverStatus::kCancelled, "cancelled");
         }
-        if (base.ok) resolution = std::abs(base.cost - result.cost);
+        if (base.ok) resolution = std::max(std::abs(base.cost - result.cost), trial_deviation);
         break;
       }
       const bool paired = copies && trial + 1 < options_.max_line_search_trials;

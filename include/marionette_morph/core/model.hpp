@@ -126,6 +126,7 @@ struct ModelData {
   Matrix kkt;                         ///< [M, -J_dyn'; J_dyn, 0]
   Eigen::PartialPivLU<Matrix> kkt_lu;
   Vector acc_mult;                    ///< (q_dyn_ddot, lambda)
+  Matrix constraint_jacobian;         ///< d phi / d q at the last x (strings x nq)
   Matrix residual_jacobian;           ///< dr/d(q, qdot, u)
 };
 
