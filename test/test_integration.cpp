@@ -1,6 +1,8 @@
 // The CVODES integrator and the dense trajectories it records.
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include <algorithm>
 #include <cmath>
 
@@ -227,6 +229,44 @@ TEST(CubicSplineTest, ReproducesCubicsWithTheirDerivatives) {
     EXPECT_NEAR(d2[0], 1.0 + 1.5 * s, 1e-10);
   }
   EXPECT_THROW(CubicSpline({0.0, 0.0, 1.0}, Matrix::Zero(1, 3)), MorphError);
+}
+
+TEST(CubicSplineTest, SolvesItsDefiningEquationsOnRandomSamples) {
+  // The spline's defining equations, checked on random uneven samples of two channels
+  // with the second derivatives M_k it reports at the samples: interpolation; continuity
+  // of the first derivative, h_(k-1) M_(k-1) + 2 (h_(k-1) + h_k) M_k + h_k M_(k+1) =
+  // 6 (slope_k - slope_(k-1)); not-a-knot ends (the third derivative continuous at the
+  // second and last-but-one samples), natural ends (M = 0) for three samples.
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> step(0.01, 0.2), value(-1.0, 1.0);
+  for (const int n : {3, 4, 5, 9, 200}) {
+    std::vector<double> t{0.0};
+    for (int k = 1; k < n; ++k) t.push_back(t.back() + step(rng));
+    Matrix values(2, n);
+    for (int k = 0; k < n; ++k) values.col(k) << value(rng), 100.0 * value(rng);
+    const CubicSpline spline(t, values);
+    Matrix m(2, n);
+    Vector v, d2;
+    for (int k = 0; k < n; ++k) {
+      spline.evaluate(t[k], &v, nullptr, &d2);
+      m.col(k) = d2;
+      EXPECT_LT((v - values.col(k)).norm(), 1e-12 * (1.0 + values.col(k).norm())) << "n " << n << " sample " << k;
+    }
+    auto h = [&](int k) { return t[k + 1] - t[k]; };
+    auto slope = [&](int k) { return Vector((values.col(k + 1) - values.col(k)) / h(k)); };
+    const double scale = m.cwiseAbs().maxCoeff() * 0.4 + 1.0;
+    for (int k = 1; k + 1 < n; ++k) {
+      const Vector lhs = h(k - 1) * m.col(k - 1) + 2.0 * (h(k - 1) + h(k)) * m.col(k) + h(k) * m.col(k + 1);
+      EXPECT_LT((lhs - 6.0 * (slope(k) - slope(k - 1))).norm(), 1e-10 * scale) << "n " << n << " sample " << k;
+    }
+    if (n == 3) {
+      EXPECT_LT(m.col(0).norm() + m.col(2).norm(), 1e-10 * scale);
+    } else {
+      auto third = [&](int k) { return Vector((m.col(k + 1) - m.col(k)) / h(k)); };
+      EXPECT_LT((third(0) - third(1)).norm(), 1e-9 * scale / h(0)) << "n " << n;
+      EXPECT_LT((third(n - 3) - third(n - 2)).norm(), 1e-9 * scale / h(n - 2)) << "n " << n;
+    }
+  }
 }
 
 }  // namespace

@@ -1,7 +1,7 @@
 #include "marionette_morph/core/cubic_spline.hpp"
 
-#include <Eigen/SparseLU>
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 
 #include "marionette_morph/integration/dense_trajectory.hpp"
@@ -16,33 +16,42 @@ CubicSpline::CubicSpline(std::vector<double> times, Matrix values)
     if (!(times_[i] > times_[i - 1])) throw MorphError("CubicSpline: sample times must strictly increase");
   second_ = Matrix::Zero(values_.rows(), n);
   if (n == 2) return;
-  std::vector<double> h(n - 1);
+  // Second derivatives M_i from the continuity of the first derivative at the interior
+  // samples, h_(i-1) M_(i-1) + 2 (h_(i-1) + h_i) M_i + h_i M_(i+1) = 6 (slope_i - slope_(i-1)),
+  // closed by natural ends (three samples) or not-a-knot ends (M_0 and M_(n-1) eliminated
+  // through the continuity of the third derivative at samples 1 and n-2). The interior
+  // system is tridiagonal and diagonally dominant: Thomas' algorithm, all channels at once.
+  std::vector<double> h(n - 1), upper(n, 0.0);
   for (int i = 0; i + 1 < n; ++i) h[i] = times_[i + 1] - times_[i];
-  std::vector<Eigen::Triplet<double>> entries;
-  Matrix rhs = Matrix::Zero(n, values_.rows());
+  const bool not_a_knot = n > 3;
+  Matrix& m = second_;
   for (int i = 1; i + 1 < n; ++i) {
-    entries.emplace_back(i, i - 1, h[i - 1]);
-    entries.emplace_back(i, i, 2.0 * (h[i - 1] + h[i]));
-    entries.emplace_back(i, i + 1, h[i]);
-    rhs.row(i) = 6.0 * ((values_.col(i + 1) - values_.col(i)) / h[i] - (values_.col(i) - values_.col(i - 1)) / h[i - 1]).transpose();
+    double lower = h[i - 1], diagonal = 2.0 * (h[i - 1] + h[i]), up = h[i];
+    if (not_a_knot && i == 1) {  // M_0 = ((h0 + h1) M_1 - h0 M_2) / h1
+      diagonal = (h[0] + h[1]) * (h[0] + 2.0 * h[1]) / h[1];
+      up = (h[1] * h[1] - h[0] * h[0]) / h[1];
+    }
+    if (not_a_knot && i == n - 2) {  // M_(n-1) = ((h_(n-3) + h_(n-2)) M_(n-2) - h_(n-2) M_(n-3)) / h_(n-3)
+      const double a = h[n - 3], b = h[n - 2];
+      lower = (a * a - b * b) / a;
+      diagonal = (a + b) * (2.0 * a + b) / a;
+    }
+    if (i == 1) lower = 0.0;
+    if (i == n - 2) up = 0.0;
+    m.col(i) = 6.0 * ((values_.col(i + 1) - values_.col(i)) / h[i] - (values_.col(i) - values_.col(i - 1)) / h[i - 1]);
+    if (i > 1) {
+      diagonal -= lower * upper[i - 1];
+      m.col(i) -= lower * m.col(i - 1);
+    }
+    if (!(std::abs(diagonal) > 0.0)) throw MorphError("CubicSpline: the spline system is singular");
+    upper[i] = up / diagonal;
+    m.col(i) /= diagonal;
   }
-  if (n == 3) {  // natural ends
-    entries.emplace_back(0, 0, 1.0);
-    entries.emplace_back(n - 1, n - 1, 1.0);
-  } else {  // not-a-knot: the third derivative is continuous at the second and last-but-one samples
-    entries.emplace_back(0, 0, h[1]);
-    entries.emplace_back(0, 1, -(h[0] + h[1]));
-    entries.emplace_back(0, 2, h[0]);
-    entries.emplace_back(n - 1, n - 3, h[n - 2]);
-    entries.emplace_back(n - 1, n - 2, -(h[n - 3] + h[n - 2]));
-    entries.emplace_back(n - 1, n - 1, h[n - 3]);
+  for (int i = n - 3; i >= 1; --i) m.col(i) -= upper[i] * m.col(i + 1);
+  if (not_a_knot) {
+    m.col(0) = ((h[0] + h[1]) * m.col(1) - h[0] * m.col(2)) / h[1];
+    m.col(n - 1) = ((h[n - 3] + h[n - 2]) * m.col(n - 2) - h[n - 2] * m.col(n - 3)) / h[n - 3];
   }
-  Eigen::SparseMatrix<double> a(n, n);
-  a.setFromTriplets(entries.begin(), entries.end());
-  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
-  lu.compute(a);
-  if (lu.info() != Eigen::Success) throw MorphError("CubicSpline: the spline system is singular");
-  second_ = Matrix(lu.solve(rhs)).transpose();
 }
 
 void CubicSpline::evaluate(double t, Eigen::Ref<Vector> value) const {

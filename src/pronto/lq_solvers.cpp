@@ -334,8 +334,9 @@ class RegulatorRiccati : public OdeSystem {
     if (!on_grid || t > local_.problem().end_time) return;  // gains sampled on the grid
     local_.at(t);
     unpackSymmetric(y, p_);
-    const Matrix k = r_inv_.asDiagonal() * (local_.B.transpose() * p_);
-    gains_.add(t, Eigen::Map<const Vector>(k.data(), k.size()));
+    local_.multiplyBTranspose(p_, bp_);
+    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    gains_.add(t, Eigen::Map<const Vector>(rbp_.data(), rbp_.size()));
   }
   SplineBuilder gains_;
 
@@ -566,7 +567,7 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   // Start past T with the dynamics frozen at T, so Pr arrives at T near its stationary
   // value: Kr then has no terminal boundary layer that the grid could not resolve.
   const IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
-                                                      y_end, pb.grid, options.riccati_integration, nullptr, cancel);
+                                                      y_end, pb.grid, options.regulator_integration, nullptr, cancel);
   LqOutcome out = outcomeOf(run, "regulator Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;

@@ -71,6 +71,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"threads", setter(o.threads)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
             {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }},
+            {"regulator_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.regulator_integration, w); }},
             {"output_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.output_integration, w); }}},
            where);
   if (o.steepest_metric != "cost" && o.steepest_metric != "identity")

@@ -104,6 +104,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   result.cost = current.cost;
 
   int newton_not_before = 0, newton_wait = 1;
+  long steepest_riccati_steps = 0;  // of the last steepest-descent Riccati (Newton's budget)
   double newton_retry_below = std::numeric_limits<double>::infinity();
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
@@ -155,7 +156,6 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     }
     FeedbackGain regulator;
     LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
-    const long regulator_steps = lq.riccati_steps;
     if (side.joinable()) side.join();
     if (side_failure) std::rethrow_exception(side_failure);
     if (!lq.ok) {
@@ -173,7 +173,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (lq.ok) {
         local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
         lq = solveDescent(local, true, options_, integrator, direction, cancel,
-                          static_cast<long>(options_.newton_riccati_step_factor * regulator_steps));
+                          static_cast<long>(options_.newton_riccati_step_factor * steepest_riccati_steps));
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
       // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
@@ -202,6 +202,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
         return finish(SolverStatus::kFailed, lq.message);
       }
+      steepest_riccati_steps = lq.riccati_steps;
       report.method = DescentMethod::kSteepest;
     }
     report.descent = direction.descent;

@@ -44,8 +44,9 @@ struct SolverOptions {
   /// A descent Riccati solution larger than this (max abs entry) is a conjugate-point
   /// escape: the Newton model is not positive definite, fall back.
   double riccati_bound = 1e9;
-  /// A Newton descent Riccati may take at most this many times the regulator Riccati's
-  /// steps: one that stiffens on its way to a conjugate point fails early and cheaply.
+  /// A Newton descent Riccati may take at most this many times the steps of the last
+  /// steepest-descent Riccati: one that stiffens on its way to a conjugate point fails
+  /// early and cheaply.
   double newton_riccati_step_factor = 3.0;
   /// ... spent in proportion to the horizon covered, this fraction of it from the start
   /// (1: all of it from the start).
@@ -57,6 +58,10 @@ struct SolverOptions {
   /// resolution; the Riccati solutions at every step (their terminal boundary layers).
   IntegratorSettings state_integration{1e-6, 1e-10, 0.01, 20000, 1e4, true, false, false};
   IntegratorSettings riccati_integration{1e-6, 1e-6, 0.01, 20000, 1e12};
+  /// The regulator Riccati: only a stabilizing, smooth gain is needed (the projection
+  /// operator is defined by the gain it is given, and the Newton terms use that same
+  /// gain), not an accurate one: loose and long steps.
+  IntegratorSettings regulator_integration{1e-4, 1e-4, 0.05, 20000, 1e12};
   /// The result's final projection onto inputs linear between samples (once per
   /// morph): tight, so re-integrating one sample lands on the next to ~1e-6 (1e-5 promised).
   IntegratorSettings output_integration{1e-7, 1e-9, 0.01, 20000, 1e4, true, true, false};
