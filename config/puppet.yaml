@@ -69,6 +69,9 @@ optimizer:
   # Their steps are set by accuracy: 1e-4 halves them (0.5 s window: same iterations,
   # same cost to 1e-5 as with 1e-6).
   riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4}
+  # The regulator Riccati too (Adams; its steps are set by stability, not accuracy):
+  # 10 ms steps at most (0.5 s window: 8 iterations, 1.3 s; 50 ms: 9 iterations, 1.5 s).
+  regulator_integration: {stiff: false, max_step: 0.01}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
   # tabulated every 5 ms (20 ms stalled; the default is the 10 ms grid). The iterates are stored at the 100 Hz grid; that representation limits how
   # far Dh.zeta can be driven down (a 0.5 s window stalls at 3e-6 of the cost), so the

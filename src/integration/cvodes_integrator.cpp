@@ -89,6 +89,12 @@ Eigen::Map<Matrix> data(SUNMatrix m) {
   return Eigen::Map<Matrix>(SUNDenseMatrix_Data(m), SUNDenseMatrix_Rows(m), SUNDenseMatrix_Columns(m));
 }
 void useFastOperations(SUNMatrix m) {
+  // CVODES keeps its saved Jacobian in a clone: give the clone these operations too.
+  m->ops->clone = [](SUNMatrix from) {
+    SUNMatrix copy = SUNDenseMatrix(SUNDenseMatrix_Rows(from), SUNDenseMatrix_Columns(from), from->sunctx);
+    if (copy) useFastOperations(copy);
+    return copy;
+  };
   m->ops->copy = [](SUNMatrix from, SUNMatrix to) {
     data(to) = data(from);
     return 0;

@@ -637,8 +637,10 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   DescentState state(local, gains);
   settings.blow_up_bound = options.state_integration.blow_up_bound;
   settings.report_every_step = options.state_integration.report_every_step;
+  const long riccati_steps = out.riccati_steps;
   run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
   out = outcomeOf(run, "descent direction");
+  out.riccati_steps = riccati_steps;
   if (!out.ok) return out;
   direction.v = std::move(state.v_out);
   direction.descent = run.quadrature[0] + r_end.dot(run.final_state);
