@@ -280,6 +280,24 @@ TEST(Projection, ADivergingTrialIsAFailedProjectionNotACrash) {
   EXPECT_FALSE(p.message.empty());
 }
 
+TEST(Descent, TheRiccatiPassReportsItsStepsAndACapBelowThemFailsIt) {
+  // The solver caps a Newton Riccati pass at a multiple of the last steepest pass's
+  // steps (a Newton model that is not positive definite stiffens): both ends checked.
+  WavingMorph w;
+  const SolverOptions options = w.config.options;
+  CvodesIntegrator integrator;
+  ProjectionOutcome base = project(w.problem, Curve{&w.initial.x, &w.initial.u}, nullptr, options, integrator, nullptr);
+  ASSERT_TRUE(base.ok);
+  LocalModel local(w.problem, base.trajectory);
+  DescentDirection direction;
+  const LqOutcome free_pass = solveDescent(local, false, options, integrator, direction, nullptr);
+  ASSERT_TRUE(free_pass.ok) << free_pass.message;
+  EXPECT_GT(free_pass.riccati_steps, 500);  // 10 s at steps of at most 10 ms
+  const LqOutcome capped = solveDescent(local, false, options, integrator, direction, nullptr, free_pass.riccati_steps / 2);
+  EXPECT_FALSE(capped.ok);
+  EXPECT_NE(capped.message.find("steps"), std::string::npos) << capped.message;
+}
+
 TEST(Solver, IterationLimitReturnsTheBestAdmissibleIterate) {
   WavingMorph w;
   SolverOptions options = w.config.options;
