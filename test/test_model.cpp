@@ -7,6 +7,7 @@
 #include <random>
 
 #include "marionette_morph/core/model.hpp"
+#include "marionette_morph/core/small_lu.hpp"
 #include "marionette_morph/core/paper_arm.hpp"
 #include "marionette_morph/core/statics.hpp"
 #include "marionette_morph/io/model_file.hpp"
@@ -355,6 +356,37 @@ TEST(ModelFile, ThePuppetHasTheSpecsVariablesAndHangsInAStableEquilibrium) {
   finiteDifferenceDerivatives(puppet, x, u, A, B);
   EXPECT_LT((data.A - A).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, A.lpNorm<Eigen::Infinity>()));
   EXPECT_LT((data.B - B).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, B.lpNorm<Eigen::Infinity>()));
+}
+
+TEST(SmallLu, SolvesWhatEigensLuSolvesAndRefusesAZeroPivot) {
+  std::mt19937 rng(11);
+  for (const int n : {1, 2, 3, 8, 17, 44}) {
+    auto randomMatrix = [&](int rows, int cols) {
+      std::uniform_real_distribution<double> d(-1.0, 1.0);
+      Matrix m(rows, cols);
+      for (int i = 0; i < m.size(); ++i) m.data()[i] = d(rng);
+      return m;
+    };
+    Matrix a = randomMatrix(n, n);
+    if (n > 1) a(0, 0) = 0.0;  // the first column needs a row swap
+    SmallLu lu;
+    ASSERT_TRUE(lu.compute(a)) << n;
+    Vector x = randomVector(n, rng, 2.0);
+    const Vector b = a * x;
+    Vector solved = b;
+    lu.solveInPlace(solved);
+    EXPECT_LT((solved - x).norm(), 1e-9 * (1.0 + x.norm())) << n;
+    Matrix block = randomMatrix(n, 5), rhs = a * block;  // both block paths (n < 16 and n >= 16)
+    lu.solveInPlace(rhs);
+    EXPECT_LT((rhs - block).norm(), 1e-9 * (1.0 + block.norm())) << n;
+  }
+  Matrix singular = Matrix::Ones(3, 3);
+  singular(2, 2) = 2.0;
+  singular.row(1) = singular.row(0);
+  EXPECT_FALSE(SmallLu().compute(Matrix::Zero(2, 2)));
+  SmallLu lu;
+  const bool ok = lu.compute(singular);
+  EXPECT_TRUE(!ok || lu.matrixLU().diagonal().cwiseAbs().minCoeff() < 1e-12);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "marionette_morph/core/model.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <set>
 
@@ -90,7 +91,6 @@ ModelData::ModelData(const Model& model) {
   hess_xu = Matrix::Zero(nx, nu);
   hess_uu = Matrix::Zero(nu, nu);
   kkt = Matrix::Zero(ny, ny);
-  kkt_lu = Eigen::PartialPivLU<Matrix>(ny);
   acc_mult = Vector::Zero(ny);
   constraint_jacobian = Matrix::Zero(model.numStrings(), model.numConfiguration());
   residual_jacobian = Matrix::Zero(ny, nx + nu);
@@ -153,18 +153,18 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
     data.kkt.bottomLeftCorner(ns, nd) = jac.leftCols(nd);
     data.kkt.bottomRightCorner(ns, ns).setZero();
   }
-  data.kkt_lu.compute(data.kkt);
+  const bool factorized = data.kkt_lu.compute(data.kkt);
   const auto pivots = data.kkt_lu.matrixLU().diagonal().cwiseAbs();
   // Singular: a vanishing pivot, or (only estimated when the pivots are uneven, as the
   // estimate costs as much as the factorization) a vanishing reciprocal condition.
-  const double pivot_ratio = pivots.minCoeff() / pivots.maxCoeff();
-  if (!(pivot_ratio > 1e-12) || (pivot_ratio < 1e-6 && !(data.kkt_lu.rcond() > 1e-13))) {
+  const double pivot_ratio = factorized ? pivots.minCoeff() / pivots.maxCoeff() : 0.0;
+  if (!(pivot_ratio > 1e-12) || (pivot_ratio < 1e-6 && !(Eigen::PartialPivLU<Matrix>(data.kkt).rcond() > 1e-13))) {
     throw MorphError("model '" + model.name() +
                      "': the string constraints are singular at this configuration (a string "
                      "cannot act on the joints, e.g. a straight arm under a vertical string)");
   }
-  r0 = -r0;
-  data.acc_mult = data.kkt_lu.solve(r0);
+  data.acc_mult = -r0;
+  data.kkt_lu.solveInPlace(data.acc_mult);
 }
 }  // namespace detail
 

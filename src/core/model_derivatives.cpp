@@ -64,7 +64,8 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
   thread_local Matrix dy_dz;
-  dy_dz = data.kkt_lu.solve(data.residual_jacobian);  // dy/dz = -dy_dz
+  dy_dz = data.residual_jacobian;  // dy/dz = -dy_dz
+  data.kkt_lu.solveInPlace(dy_dz);
   data.A.setZero();
   data.B.setZero();
   data.A.topRightCorner(nq, nq).setIdentity();

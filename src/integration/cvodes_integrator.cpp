@@ -13,6 +13,7 @@
 #include <cstdlib>
 
 #include "marionette_morph/integration/ode.hpp"
+#include "marionette_morph/core/small_lu.hpp"
 
 namespace marionette_morph {
 
@@ -170,10 +171,10 @@ void errCallback(int, const char*, const char*, char* msg, void* user) {
   static_cast<Impl*>(user)->solver_error = msg;
 }
 
-/// A dense direct linear solver for CVODES' Newton matrices on Eigen's (vectorized)
-/// partial-pivoting LU; the matrix stays a SUNDIALS dense matrix.
+/// A dense direct linear solver for CVODES' Newton matrices (partial-pivoting LU in
+/// vectorized loops); the matrix stays a SUNDIALS dense matrix.
 struct EigenDenseSolver {
-  Eigen::PartialPivLU<Matrix> lu;
+  SmallLu lu;
   static EigenDenseSolver& of(SUNLinearSolver s) { return *static_cast<EigenDenseSolver*>(s->content); }
   static SUNLinearSolver create(SUNContext context) {
     SUNLinearSolver s = SUNLinSolNewEmpty(context);
@@ -183,15 +184,16 @@ struct EigenDenseSolver {
     s->ops->initialize = [](SUNLinearSolver) { return 0; };
     s->ops->setup = [](SUNLinearSolver self, SUNMatrix a) {
       const long n = SUNDenseMatrix_Rows(a);
-      Eigen::PartialPivLU<Matrix>& lu = of(self).lu;
-      lu.compute(Eigen::Map<const Matrix>(SUNDenseMatrix_Data(a), n, n));
+      SmallLu& lu = of(self).lu;
       // A singular Newton matrix (a zero pivot): recoverable, CVODES retries with a
       // smaller step.
+      if (!lu.compute(Eigen::Map<const Matrix>(SUNDenseMatrix_Data(a), n, n))) return 1;
       const double scale = lu.matrixLU().cwiseAbs().maxCoeff();
       return lu.matrixLU().diagonal().cwiseAbs().minCoeff() > 1e-14 * scale ? 0 : 1;
     };
     s->ops->solve = [](SUNLinearSolver self, SUNMatrix, N_Vector x, N_Vector b, realtype) {
-      view(x) = of(self).lu.solve(view(b));
+      if (x != b) view(x) = view(b);
+      of(self).lu.solveInPlace(view(x));
       return 0;
     };
     s->ops->free = [](SUNLinearSolver self) {

@@ -18,12 +18,12 @@
 // algorithms are free functions f(model, data, ...).
 #pragma once
 
-#include <Eigen/LU>
 #include <array>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "marionette_morph/core/small_lu.hpp"
 #include "marionette_morph/core/types.hpp"
 
 namespace marionette_morph {
@@ -124,7 +124,7 @@ struct ModelData {
 
   // Workspace (not results).
   Matrix kkt;                         ///< [M, -J_dyn'; J_dyn, 0]
-  Eigen::PartialPivLU<Matrix> kkt_lu;
+  SmallLu kkt_lu;
   Vector acc_mult;                    ///< (q_dyn_ddot, lambda)
   Matrix constraint_jacobian;         ///< d phi / d q at the last x (strings x nq)
   Matrix residual_jacobian;           ///< dr/d(q, qdot, u)
