@@ -38,13 +38,24 @@ Eigen::Map<Vector> view(N_Vector v) { return Eigen::Map<Vector>(N_VGetArrayPoint
 // vectorized by Eigen (z may alias x or y: all are coefficient-wise).
 using VectorMap = Eigen::Map<Vector>;
 VectorMap data(N_Vector v) { return VectorMap(NV_DATA_S(v), NV_LENGTH_S(v)); }
+// Plain loops (z may alias x or y: element i is read before it is written, so the
+// vectorizer may ignore the aliasing); Eigen's unaligned-map expressions cost about 95
+// instructions per call on these 8- to 44-element vectors.
 void linearSum(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
-  if (a == 1.0 && b == 1.0) data(z) = data(x) + data(y);
-  else if (b == 1.0) data(z) = a * data(x) + data(y);
-  else if (a == 1.0) data(z) = data(x) + b * data(y);
-  else data(z) = a * data(x) + b * data(y);
+  const long n = NV_LENGTH_S(z);
+  const double* xd = NV_DATA_S(x);
+  const double* yd = NV_DATA_S(y);
+  double* zd = NV_DATA_S(z);
+#pragma GCC ivdep
+  for (long i = 0; i < n; ++i) zd[i] = a * xd[i] + b * yd[i];
 }
-void scale(realtype c, N_Vector x, N_Vector z) { data(z) = c * data(x); }
+void scale(realtype c, N_Vector x, N_Vector z) {
+  const long n = NV_LENGTH_S(z);
+  const double* xd = NV_DATA_S(x);
+  double* zd = NV_DATA_S(z);
+#pragma GCC ivdep
+  for (long i = 0; i < n; ++i) zd[i] = c * xd[i];
+}
 realtype wrmsNorm(N_Vector x, N_Vector w) {
   return std::sqrt(data(x).cwiseProduct(data(w)).squaredNorm() / static_cast<double>(NV_LENGTH_S(x)));
 }
@@ -68,10 +79,18 @@ int linearCombination(int count, realtype* c, N_Vector* x, N_Vector z) {
       data(z) = sum;
       return 0;
     }
-  auto out = data(z);
-  if (x[0] == z) out *= c[0];
-  else out = c[0] * data(x[0]);
-  for (int i = 1; i < count; ++i) out += c[i] * data(x[i]);
+  const long n = NV_LENGTH_S(z);
+  double* zd = NV_DATA_S(z);
+  const double* x0 = NV_DATA_S(x[0]);
+  const double c0 = c[0];
+#pragma GCC ivdep
+  for (long j = 0; j < n; ++j) zd[j] = c0 * x0[j];
+  for (int i = 1; i < count; ++i) {
+    const double* xi = NV_DATA_S(x[i]);
+    const double ci = c[i];
+#pragma GCC ivdep
+    for (long j = 0; j < n; ++j) zd[j] += ci * xi[j];
+  }
   return 0;
 }
 int scaleAddMulti(int count, realtype* a, N_Vector x, N_Vector* y, N_Vector* z) {
