@@ -2,8 +2,9 @@
 // Jacobian of the inverse-dynamics residual (residual.hpp is written for any scalar).
 //
 // A lean value type: the value and a fixed-size array of directional derivatives,
-// combined eagerly (Eigen's AutoDiffScalar builds nested derivative expressions and
-// was 20 times slower than a plain evaluation here). Only what the residual uses.
+// combined eagerly in inlined loops. Eigen's AutoDiffScalar builds nested derivative
+// expressions that GCC did not inline: with it the arm's Jacobian took 5.2 us, with this
+// 3.1 us (bench_model). Only what the residual uses.
 #pragma once
 
 #include <Eigen/Core>

@@ -180,7 +180,8 @@ void computeDynamics(const Model& model, ModelData& data, const Vector& x, const
 
 namespace {
 /// phi and phi_dot of every string at (q, qdot), and d phi / d q, from one kinematics
-/// pass; any output may be null.
+/// pass; any output may be null (qdot is read only for phi_dot: callers that want
+/// positions only pass q again).
 void stringResiduals(const Model& model, const Vector& q, const Vector& qdot, Vector* phi, Vector* phi_dot,
                      Matrix* jac = nullptr) {
   thread_local Vector zero;
