@@ -104,7 +104,7 @@ void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eige
   const int nd = model.numDynamic();
   const auto& bodies = model.description().bodies;
   thread_local std::vector<int> chain;
-  thread_local std::vector<Vector3> jv, jw;
+  thread_local std::vector<Vector3> jv, jw, inertia_jw;
   mass.setZero();
   for (int b = 0; b < model.numBodies(); ++b) {
     if (bodies[b].mass <= 0.0 && bodies[b].inertia.isZero()) continue;
@@ -125,9 +125,14 @@ void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eige
         jw.push_back(Vector3::Zero());
       }
     }
+    inertia_jw.resize(chain.size());
+    for (size_t e = 0; e < chain.size(); ++e) inertia_jw[e] = inertia * jw[e];
     for (size_t a = 0; a < chain.size(); ++a)
-      for (size_t e = 0; e < chain.size(); ++e)
-        mass(chain[a], chain[e]) += bodies[b].mass * jv[a].dot(jv[e]) + jw[a].dot(inertia * jw[e]);
+      for (size_t e = a; e < chain.size(); ++e) {  // symmetric
+        const double entry = bodies[b].mass * jv[a].dot(jv[e]) + jw[a].dot(inertia_jw[e]);
+        mass(chain[a], chain[e]) += entry;
+        if (e != a) mass(chain[e], chain[a]) += entry;
+      }
   }
 }
 
