@@ -281,18 +281,27 @@ LqOutcome outcomeOf(const IntegrationOutcome& run, const char* what) {
 /// E = e_k e_l' + e_l e_k' (k < l) or e_k e_k'. Also (if bv is given) the affine
 /// term's block E -> E bv, in the rows below. O(n^4): for small systems only.
 void riccatiJacobian(const Matrix& acl, const Vector* bv, Eigen::Ref<Matrix> jac) {
+  // Acl' E has only two nonzero columns: Acl' e_k in column l and Acl' e_l in column k
+  // (one, for k = l); E bv = e_k bv_l + e_l bv_k. O(n^2) per column.
   const int n = static_cast<int>(acl.rows()), np = packedSize(n);
-  Matrix g(n, n), e(n, n);
+  Matrix g = Matrix::Zero(n, n), sum(n, n);
   Vector column(np);
   int col = 0;
   for (int l = 0; l < n; ++l)
     for (int k = 0; k <= l; ++k, ++col) {
-      e.setZero();
-      e(k, l) = e(l, k) = 1.0;
-      g.noalias() = acl.transpose() * e;
-      packSymmetric(-(g + g.transpose()), column);
+      g.col(l) = acl.row(k).transpose();
+      if (k != l) g.col(k) = acl.row(l).transpose();
+      sum = g + g.transpose();
+      packSymmetric(-sum, column);
       jac.col(col).head(np) = column;
-      if (bv) jac.col(col).segment(np, n) = e * *bv;
+      if (bv) {
+        auto affine = jac.col(col).segment(np, n);
+        affine.setZero();
+        affine[k] += (*bv)[l];
+        if (k != l) affine[l] += (*bv)[k];
+      }
+      g.col(l).setZero();
+      g.col(k).setZero();
     }
 }
 
