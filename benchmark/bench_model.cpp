@@ -32,42 +32,30 @@ Vector testState(const Model& model) {
   return x;
 }
 
-void setLabel(benchmark::State& state) { state.SetLabel(state.range(0) == 0 ? "paper_arm" : "puppet"); }
-
-void BM_Dynamics(benchmark::State& state) {
+/// Times `call(model, data, x, u)` at the test state of model state.range(0).
+template <class Call>
+void timeModelCall(benchmark::State& state, Call call) {
   const Model& model = modelOf(static_cast<int>(state.range(0)));
   ModelData data(model);
   const Vector x = testState(model), u = Vector::Constant(model.numInput(), 0.1);
   for (auto _ : state) {
-    computeDynamics(model, data, x, u);
-    benchmark::DoNotOptimize(data.xdot.data());
+    call(model, data, x, u);
+    benchmark::ClobberMemory();
   }
-  setLabel(state);
+  state.SetLabel(state.range(0) == 0 ? "paper_arm" : "puppet");
 }
+
+void BM_Dynamics(benchmark::State& state) { timeModelCall(state, computeDynamics); }
 BENCHMARK(BM_Dynamics)->Arg(0)->Arg(1);
 
-void BM_DynamicsDerivatives(benchmark::State& state) {
-  const Model& model = modelOf(static_cast<int>(state.range(0)));
-  ModelData data(model);
-  const Vector x = testState(model), u = Vector::Constant(model.numInput(), 0.1);
-  for (auto _ : state) {
-    computeDynamicsDerivatives(model, data, x, u);
-    benchmark::DoNotOptimize(data.A.data());
-  }
-  setLabel(state);
-}
+void BM_DynamicsDerivatives(benchmark::State& state) { timeModelCall(state, computeDynamicsDerivatives); }
 BENCHMARK(BM_DynamicsDerivatives)->Arg(0)->Arg(1);
 
 void BM_DynamicsSecondDerivatives(benchmark::State& state) {
-  const Model& model = modelOf(static_cast<int>(state.range(0)));
-  ModelData data(model);
-  const Vector x = testState(model), u = Vector::Constant(model.numInput(), 0.1);
-  const Vector costate = Vector::Constant(model.numState(), 0.3);
-  for (auto _ : state) {
+  const Vector costate = Vector::Constant(modelOf(static_cast<int>(state.range(0))).numState(), 0.3);
+  timeModelCall(state, [&](const Model& model, ModelData& data, const Vector& x, const Vector& u) {
     computeDynamicsSecondDerivatives(model, data, x, u, costate);
-    benchmark::DoNotOptimize(data.hess_xx.data());
-  }
-  setLabel(state);
+  });
 }
 BENCHMARK(BM_DynamicsSecondDerivatives)->Arg(0)->Arg(1);
 

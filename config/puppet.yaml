@@ -73,8 +73,9 @@ optimizer:
   # 10 ms steps at most (0.5 s window: 8 iterations, 1.3 s; 50 ms: 9 iterations, 1.5 s).
   regulator_integration: {stiff: false, max_step: 0.01}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
-  # tabulated every 5 ms (20 ms stalled; the default is the 10 ms grid). The iterates are stored at the 100 Hz grid; that representation limits how
-  # far Dh.zeta can be driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
+  # tabulated every 5 ms (20 ms stalled; the default is the 10 ms grid). The iterates
+  # are stored at the 100 Hz grid; that representation limits how far Dh.zeta can be
+  # driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
   # puppet's convergence tolerance is 1e-5 of the cost.
   linearization_spacing: 0.005
   tolerance: 1.0e-5

@@ -1,10 +1,9 @@
 // The CVODES integrator and the dense trajectories it records.
 #include <gtest/gtest.h>
 
-#include <random>
-
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "marionette_morph/core/cubic_spline.hpp"
 #include "marionette_morph/integration/ode.hpp"

@@ -358,7 +358,7 @@ TEST(ModelFile, ThePuppetHasTheSpecsVariablesAndHangsInAStableEquilibrium) {
   EXPECT_LT((data.B - B).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, B.lpNorm<Eigen::Infinity>()));
 }
 
-TEST(SmallLu, SolvesWhatEigensLuSolvesAndRefusesAZeroPivot) {
+TEST(SmallLu, SolvesPivotingSystemsAndRefusesAZeroPivot) {
   std::mt19937 rng(11);
   for (const int n : {1, 2, 3, 8, 17, 44}) {
     auto randomMatrix = [&](int rows, int cols) {

@@ -253,29 +253,34 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   if (model.numStrings() == 0) return true;
   // Per-thread workspace: this runs at every integrator step.
-  thread_local Vector q, phi, multiplier;
+  thread_local Vector q, phi, phi_dot, multiplier, step;
   thread_local Matrix jac, normal_matrix;
   thread_local Eigen::LDLT<Matrix> normal;
-  auto factorize = [&] {
-    normal_matrix.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
-    normal.compute(normal_matrix);
+  bool factorized = false;  // `normal` factorizes J_d J_d' of the present `jac`
+  auto correction = [&](const Vector& residual) -> const Vector& {  // J_d' (J_d J_d')^-1 residual
+    if (!factorized) {
+      normal_matrix.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
+      normal.compute(normal_matrix);
+      factorized = true;
+    }
+    multiplier = normal.solve(residual);
+    step.noalias() = jac.leftCols(nd).transpose() * multiplier;
+    return step;
   };
   q = x.head(nq);
   // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
   // corrections inside an integration are tiny), refreshed when it does not.
   stringResiduals(model, q, q, &phi, nullptr, &jac);
-  bool factorized = false, jacobian_at_q = true, converged = false;
+  bool jacobian_at_q = true, converged = false;
   for (int it = 0; it < max_iterations; ++it) {
     const double before = phi.lpNorm<Eigen::Infinity>();
     if (before <= tolerance) {
       converged = true;
       break;
     }
-    if (!factorized) factorize();
-    factorized = true;
-    multiplier = normal.solve(phi);
-    q.head(nd).noalias() -= jac.leftCols(nd).transpose() * multiplier;
-    // Full Gauss-Newton while far off (quadratic convergence), simplified near.
+    q.head(nd) -= correction(phi);
+    // Full Gauss-Newton while far off (quadratic convergence), simplified near: the
+    // Jacobian is refreshed at the new q far off, or when the residual stalls.
     jacobian_at_q = before > 1e-6;
     stringResiduals(model, q, q, &phi, nullptr, jacobian_at_q ? &jac : nullptr);
     if (!jacobian_at_q && phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
@@ -289,12 +294,10 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
     stringResiduals(model, q, q, nullptr, nullptr, &jac);
     factorized = false;
   }
-  if (!factorized) factorize();
   x.head(nq) = q;
   auto qd = x.tail(nq);
-  phi.noalias() = jac * qd;  // phi_dot
-  multiplier = normal.solve(phi);
-  qd.head(nd).noalias() -= jac.leftCols(nd).transpose() * multiplier;
+  phi_dot.noalias() = jac * qd;
+  qd.head(nd) -= correction(phi_dot);
   return true;
 }
 

@@ -63,14 +63,14 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   else residualStateJacobian<8>(model, data, q, qd, qdd, data.multipliers);
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
-  thread_local Matrix dy_dz;
-  dy_dz = data.residual_jacobian;  // dy/dz = -dy_dz
-  data.kkt_lu.solveInPlace(dy_dz);
+  thread_local Matrix k_inv_dr;  // K^-1 dr/dz = -dy/dz
+  k_inv_dr = data.residual_jacobian;
+  data.kkt_lu.solveInPlace(k_inv_dr);
   data.A.setZero();
   data.B.setZero();
   data.A.topRightCorner(nq, nq).setIdentity();
-  data.A.block(nq, 0, nd, nx) = -dy_dz.topLeftCorner(nd, nx);
-  data.B.block(nq, 0, nd, nu) = -dy_dz.block(0, nx, nd, nu);
+  data.A.block(nq, 0, nd, nx) = -k_inv_dr.topLeftCorner(nd, nx);
+  data.B.block(nq, 0, nd, nu) = -k_inv_dr.block(0, nx, nd, nu);
   data.B.bottomRows(nu).setIdentity();
 }
 

@@ -228,7 +228,7 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
 }
 
 /// The dynamic-dynamic block of the mass matrix (nd x nd, into `mass`) from the bodies'
-/// position kinematics `k` (forwardKinematics at q with zero rates).
+/// positions in `k` (any forwardKinematics pass at q).
 void dynamicMassMatrix(const Model& model, const BodyKinematics<double>& k, Eigen::Ref<Matrix> mass);
 
 /// The constraint Jacobian d phi / d q (strings x nq, into jac) from the bodies'

@@ -34,13 +34,12 @@ Eigen::Map<Vector> view(N_Vector v) { return Eigen::Map<Vector>(N_VGetArrayPoint
 
 // CVODES spends much of its time in vector sums and norms on short vectors (the
 // predictor alone does q(q+1)/2 sums per step); the serial library's versions are
-// scalar loops behind several special-case branches. These are the same operations,
-// vectorized by Eigen (z may alias x or y: all are coefficient-wise).
+// scalar loops behind several special-case branches. These are the same operations
+// as plain loops the compiler vectorizes (z may alias x or y, but element i is read
+// before it is written, so the aliasing is harmless: `ivdep`); Eigen's unaligned-map
+// expressions cost about 95 instructions a call on these 8- to 44-element vectors.
 using VectorMap = Eigen::Map<Vector>;
 VectorMap data(N_Vector v) { return VectorMap(NV_DATA_S(v), NV_LENGTH_S(v)); }
-// Plain loops (z may alias x or y: element i is read before it is written, so the
-// vectorizer may ignore the aliasing); Eigen's unaligned-map expressions cost about 95
-// instructions per call on these 8- to 44-element vectors.
 void linearSum(realtype a, N_Vector x, realtype b, N_Vector y, N_Vector z) {
   const long n = NV_LENGTH_S(z);
   const double* xd = NV_DATA_S(x);
@@ -192,13 +191,13 @@ void errCallback(int, const char*, const char*, char* msg, void* user) {
 
 /// A dense direct linear solver for CVODES' Newton matrices (partial-pivoting LU in
 /// vectorized loops); the matrix stays a SUNDIALS dense matrix.
-struct EigenDenseSolver {
+struct DenseDirectSolver {
   SmallLu lu;
-  static EigenDenseSolver& of(SUNLinearSolver s) { return *static_cast<EigenDenseSolver*>(s->content); }
+  static DenseDirectSolver& of(SUNLinearSolver s) { return *static_cast<DenseDirectSolver*>(s->content); }
   static SUNLinearSolver create(SUNContext context) {
     SUNLinearSolver s = SUNLinSolNewEmpty(context);
     if (!s) return nullptr;
-    s->content = new EigenDenseSolver;
+    s->content = new DenseDirectSolver;
     s->ops->gettype = [](SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; };
     s->ops->initialize = [](SUNLinearSolver) { return 0; };
     s->ops->setup = [](SUNLinearSolver self, SUNMatrix a) {
@@ -300,7 +299,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
     useFastOperations(run.matrix);  // and CVODES' saved copy is its clone
-    run.solver = EigenDenseSolver::create(impl.context);
+    run.solver = DenseDirectSolver::create(impl.context);
     CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
     if (system.hasJacobian()) CVodeSetJacFn(run.mem, jacCallback);
     if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);

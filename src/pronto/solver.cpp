@@ -214,11 +214,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       return finish(SolverStatus::kConverged, "converged: |Dh.zeta| = " + std::to_string(std::abs(direction.descent)) +
                                                   " <= tolerance * cost");
     }
+    // The cost's integration noise: about the projections' relative tolerance times h.
+    const double cost_noise = options_.state_integration.relative_tolerance * std::abs(result.cost);
     if (direction.descent >= 0.0) {
       // A steepest Dh.zeta is -zeta' W zeta < 0 in exact arithmetic: a non-negative one
       // at the level of the cost's integration error is the derivative's own resolution.
       emit();
-      if (direction.descent <= 10.0 * options_.state_integration.relative_tolerance * std::abs(result.cost)) {
+      if (direction.descent <= 10.0 * cost_noise) {
         char text[200];
         std::snprintf(text, sizeof text,
                       "converged to the derivative's resolution: the steepest Dh.zeta is %.3g, at the cost's "
@@ -268,10 +270,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       gamma = g;
       return true;
     };
-    auto below_noise = [&](double g) {
-      return g * std::abs(direction.descent) <
-             0.1 * options_.state_integration.relative_tolerance * std::abs(result.cost);
-    };
+    auto below_noise = [&](double g) { return g * std::abs(direction.descent) < 0.1 * cost_noise; };
     // A search that reaches the noise measures it: the iterate re-projected with this
     // iteration's regulator (its cost so far came from the previous one's), and the last
     // trial's deviation from the local model. If either is as large as the decrease the

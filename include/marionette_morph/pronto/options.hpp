@@ -60,7 +60,8 @@ struct SolverOptions {
   IntegratorSettings riccati_integration{1e-6, 1e-6, 0.01, 20000, 1e12};
   /// The regulator Riccati: only a stabilizing, smooth gain is needed (the projection
   /// operator is defined by the gain it is given, and the Newton terms use that same
-  /// gain), not an accurate one: loose and long steps.
+  /// gain), not an accurate one: loose and long steps. Like riccati_integration, set
+  /// `stiff: false` for large models (a dense BDF Jacobian of n(n+1)/2 unknowns).
   IntegratorSettings regulator_integration{1e-4, 1e-4, 0.05, 20000, 1e12};
   /// The result's final projection onto inputs linear between samples (once per
   /// morph): tight, so re-integrating one sample lands on the next to ~1e-6 (1e-5 promised).
