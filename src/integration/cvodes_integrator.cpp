@@ -22,6 +22,8 @@ struct CvodesIntegrator::Impl {
   OdeSystem* system = nullptr;
   Vector y, ydot, quad;
   double blow_up_bound = 1e8;
+  double relative_tolerance = 1e-6, absolute_tolerance = 1e-10;
+  Vector projected;  // the projection callback's workspace
   std::string last_error;    // from our callbacks: the root cause
   std::string solver_error;  // from CVODES' error handler
   long rhs_evaluations = 0;
@@ -173,15 +175,31 @@ int jacCallback(realtype t, N_Vector y, N_Vector, SUNMatrix jac, void* user, N_V
 
 int projCallback(realtype t, N_Vector ycur, N_Vector corr, realtype, N_Vector, void* user) {
   auto* impl = static_cast<Impl*>(user);
-  impl->y = view(ycur);
-  Vector projected = impl->y;
+  Vector& projected = impl->projected;
+  projected = view(ycur);
   try {
     if (!impl->system->project(t, projected)) return 1;
   } catch (const std::exception& e) {
     impl->last_error = e.what();
     return -1;
   }
-  view(corr) = projected - impl->y;
+  view(corr) = projected - view(ycur);
+  return 0;
+}
+
+// The error weights 1 / (rtol |y_i| + atol) in one loop (CVODES' own builds them from
+// five vector operations at every step).
+int errorWeights(N_Vector y, N_Vector ewt, void* user) {
+  const auto* impl = static_cast<const Impl*>(user);
+  const long n = NV_LENGTH_S(y);
+  const double* yd = NV_DATA_S(y);
+  double* wd = NV_DATA_S(ewt);
+  const double rtol = impl->relative_tolerance, atol = impl->absolute_tolerance;
+  for (long i = 0; i < n; ++i) {
+    const double tolerance = rtol * std::abs(yd[i]) + atol;
+    if (!(tolerance > 0.0)) return -1;  // as CVODES' own: a zero (or NaN) tolerance
+    wd[i] = 1.0 / tolerance;
+  }
   return 0;
 }
 
@@ -289,7 +307,11 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetErrHandlerFn(run.mem, errCallback, &impl);
   if (CVodeInit(run.mem, rhsCallback, t0, run.y) != CV_SUCCESS) return fail("CVodeInit failed");
   CVodeSetUserData(run.mem, &impl);
-  CVodeSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
+  if (!(settings.absolute_tolerance >= 0.0) || !(settings.relative_tolerance >= 0.0))
+    return fail("the integrator tolerances must not be negative");
+  impl.relative_tolerance = settings.relative_tolerance;
+  impl.absolute_tolerance = settings.absolute_tolerance;
+  CVodeWFtolerances(run.mem, errorWeights);
   CVodeSetMaxStep(run.mem, settings.max_step);
   const long max_steps = settings.max_steps > 0
                              ? settings.max_steps
