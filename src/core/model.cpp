@@ -254,16 +254,39 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   if (model.numStrings() == 0) return true;
   // Per-thread workspace: this runs at every integrator step.
   thread_local Vector q, phi, phi_dot, multiplier, step;
-  thread_local Matrix jac, normal_matrix;
-  thread_local Eigen::LDLT<Matrix> normal;
-  bool factorized = false;  // `normal` factorizes J_d J_d' of the present `jac`
+  thread_local Matrix jac, normal;
+  const int ns = model.numStrings();
+  // `normal` holds the Cholesky factor L of J_d J_d' (the present `jac`) when factorized:
+  // a few strings, so plain loops (Eigen's LDLT cost more than the rest of a call). A
+  // string no dynamic variable moves (a zero pivot) gets no correction, as LDLT's solve
+  // gives a zero pivot's component.
+  bool factorized = false;
   auto correction = [&](const Vector& residual) -> const Vector& {  // J_d' (J_d J_d')^-1 residual
     if (!factorized) {
-      normal_matrix.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
-      normal.compute(normal_matrix);
+      normal.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
+      const double floor = 1e-14 * std::max(normal.diagonal().maxCoeff(), 1e-300);
+      for (int j = 0; j < ns; ++j) {
+        double pivot = normal(j, j);
+        for (int k = 0; k < j; ++k) pivot -= normal(j, k) * normal(j, k);
+        const bool dropped = !(pivot > floor);
+        normal(j, j) = dropped ? 0.0 : std::sqrt(pivot);
+        for (int i = j + 1; i < ns; ++i) {
+          double sum = normal(i, j);
+          for (int k = 0; k < j; ++k) sum -= normal(i, k) * normal(j, k);
+          normal(i, j) = dropped ? 0.0 : sum / normal(j, j);
+        }
+      }
       factorized = true;
     }
-    multiplier = normal.solve(residual);
+    multiplier = residual;
+    for (int i = 0; i < ns; ++i) {  // L y = r
+      for (int k = 0; k < i; ++k) multiplier[i] -= normal(i, k) * multiplier[k];
+      multiplier[i] = normal(i, i) > 0.0 ? multiplier[i] / normal(i, i) : 0.0;
+    }
+    for (int i = ns - 1; i >= 0; --i) {  // L' m = y
+      for (int k = i + 1; k < ns; ++k) multiplier[i] -= normal(k, i) * multiplier[k];
+      multiplier[i] = normal(i, i) > 0.0 ? multiplier[i] / normal(i, i) : 0.0;
+    }
     step.noalias() = jac.leftCols(nd).transpose() * multiplier;
     return step;
   };
