@@ -98,6 +98,36 @@ TEST_F(WavingResult, NewtonPhaseConvergesFast) {
   for (size_t k = newton.size() - 3; k + 1 < newton.size(); ++k) EXPECT_LT(newton[k + 1], 0.1 * newton[k]);
 }
 
+TEST_F(WavingResult, TrialsAreLooseFarOutAndTightAtTheOptimumWithTheSameResult) {
+  // The line-search projections integrate at a tolerance in proportion to the decrease
+  // they must resolve: loose in the steepest phase, the state tolerance at the end.
+  const SolverOptions& o = waving_->config.options;
+  const auto& h = result_->history;
+  ASSERT_GE(h.size(), 3u);
+  const double tight = o.state_integration.relative_tolerance;
+  EXPECT_GT(h.front().trial_tolerance, 10 * tight);
+  EXPECT_DOUBLE_EQ(h[h.size() - 2].trial_tolerance, tight);  // the last accepted step
+  for (const IterationReport& r : h) {
+    if (r.step > 0) {
+      EXPECT_LE(r.trial_tolerance, o.loosest_trial_tolerance) << "iteration " << r.iteration;
+    }
+  }
+  // The same optimum as with every trial at the state tolerance (to the convergence
+  // tolerance), in the same number of iterations or fewer.
+  SolverOptions all_tight = o;
+  all_tight.trial_tolerance_factor = 0.0;
+  const SolverResult reference = ProntoSolver(waving_->problem, all_tight).solve(waving_->initial);
+  ASSERT_EQ(reference.status, SolverStatus::kConverged) << reference.message;
+  for (const IterationReport& r : reference.history) {
+    if (r.step > 0) {
+      EXPECT_DOUBLE_EQ(r.trial_tolerance, tight);
+    }
+  }
+  EXPECT_NEAR(result_->cost, reference.cost, o.tolerance * reference.cost);
+  EXPECT_LE(result_->iterations, reference.iterations);
+  std::printf("cost %.9f with loose early trials, %.9f with all trials tight\n", result_->cost, reference.cost);
+}
+
 TEST_F(WavingResult, LoopClosureStaysAtRoundOff) { EXPECT_LT(samples_->max_loop_residual, 1e-9); }
 
 TEST_F(WavingResult, ReintegratingBetweenSamplesLandsOnTheNextSample) {

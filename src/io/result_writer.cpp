@@ -154,6 +154,7 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
     j << (i ? "," : "") << "\n    {\"iteration\": " << h.iteration << ", \"cost\": " << jsonNumber(h.cost)
       << ", \"descent\": " << jsonNumber(h.descent) << ", \"method\": " << jsonString(toString(h.method))
       << ", \"step\": " << jsonNumber(h.step) << ", \"line_search_trials\": " << h.line_search_trials
+      << ", \"trial_tolerance\": " << jsonNumber(h.trial_tolerance)
       << ", \"elapsed_s\": " << jsonNumber(h.elapsed_s);
     if (!h.note.empty()) j << ", \"note\": " << jsonString(h.note);
     j << "}";

@@ -68,6 +68,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"newton_riccati_budget_floor", setter(o.newton_riccati_budget_floor)},
             {"newton_table_spacing", setter(o.newton_table_spacing)},
             {"linearization_spacing", setter(o.linearization_spacing)},
+            {"trial_tolerance_factor", setter(o.trial_tolerance_factor)},
+            {"loosest_trial_tolerance", setter(o.loosest_trial_tolerance)},
             {"threads", setter(o.threads)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
             {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }},
@@ -85,6 +87,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.newton_riccati_budget_floor > 0 && o.newton_riccati_budget_floor <= 1))
     throw MorphError(where + ".newton_riccati_budget_floor: must be in (0, 1]");
   if (o.threads < 1) throw MorphError(where + ".threads: must be >= 1");
+  if (!(o.trial_tolerance_factor >= 0)) throw MorphError(where + ".trial_tolerance_factor: must be >= 0");
+  if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");
 }

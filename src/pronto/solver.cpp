@@ -1,5 +1,6 @@
 #include "marionette_morph/pronto/solver.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -251,6 +252,18 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta) is exact to
     // O(gamma^2) there, so what remains is the evaluation noise.
     double trial_deviation = 0.0;
+    // A trial at gamma must resolve a decrease of about gamma |Dh.zeta|: its projection
+    // integrates at a tolerance in proportion (SolverOptions::trial_tolerance_factor).
+    auto trial_options = [&](double g) {
+      SolverOptions o = options_;
+      if (options_.trial_tolerance_factor > 0.0) {
+        const double tight = options_.state_integration.relative_tolerance;
+        o.state_integration.relative_tolerance =
+            std::clamp(options_.trial_tolerance_factor * g * std::abs(direction.descent) / std::max(std::abs(result.cost), 1e-300),
+                       tight, std::max(options_.loosest_trial_tolerance, tight));
+      }
+      return o;
+    };
     std::optional<TrialCopies> copies;
     if (options_.threads >= 2 && options_.max_line_search_trials >= 2)
       copies.emplace(problem_, result.trajectory, direction, regulator);
@@ -268,6 +281,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
       current = std::move(candidate);
       gamma = g;
+      report.trial_tolerance = trial_options(g).state_integration.relative_tolerance;
       return true;
     };
     auto below_noise = [&](double g) { return g * std::abs(direction.descent) < 0.1 * cost_noise; };
@@ -297,10 +311,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         second = std::async(std::launch::async, [&] {
           const Curve curve{&copies->iterate.x, &copies->iterate.u, &copies->direction.z, &copies->direction.v,
                             second_gamma};
-          return project(copies->problem, curve, &copies->gain, options_, side_integrator, &stop_second);
+          return project(copies->problem, curve, &copies->gain, trial_options(second_gamma), side_integrator, &stop_second);
         });
       const Curve curve{&result.trajectory.x, &result.trajectory.u, &direction.z, &direction.v, gamma};
-      ProjectionOutcome first = project(problem_, curve, &regulator, options_, integrator, cancel);
+      ProjectionOutcome first = project(problem_, curve, &regulator, trial_options(gamma), integrator, cancel);
       const bool first_accepted = !first.cancelled && judge(first, gamma, trial);
       if (paired) {
         if (first_accepted || first.cancelled) stop_second = true;

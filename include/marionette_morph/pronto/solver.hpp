@@ -37,6 +37,9 @@ struct IterationReport {
   DescentMethod method = DescentMethod::kSteepest;
   double step = 0.0;
   int line_search_trials = 0;
+  /// Relative tolerance the accepted trial was integrated at (0 if none was accepted):
+  /// looser while the promised decrease is large (SolverOptions::trial_tolerance_factor).
+  double trial_tolerance = 0.0;
   double elapsed_s = 0.0;  ///< since solve() started
   std::string note;        ///< why Newton fell back, if it did
   // Wall time of this iteration's parts (s).
