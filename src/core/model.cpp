@@ -1,6 +1,5 @@
 #include "marionette_morph/core/model.hpp"
 
-#include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
 #include <set>
