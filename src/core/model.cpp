@@ -1,5 +1,6 @@
 #include "marionette_morph/core/model.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
 #include <set>

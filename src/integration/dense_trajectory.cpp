@@ -2,8 +2,6 @@
 
 #include <algorithm>
 
-#include "marionette_morph/core/cubic_spline.hpp"
-
 namespace marionette_morph {
 
 int findSegment(const std::vector<double>& times, double t, int hint) {
@@ -35,21 +33,6 @@ void DenseTrajectory::assign(std::vector<double>&& times, std::vector<double>&& 
   values_ = std::move(values);
   derivatives_ = std::move(derivatives);
   last_segment_ = 0;
-}
-
-void DenseTrajectory::setRatesFromSpline() {
-  const int count = numKnots();
-  derivatives_.resize(values_.size());
-  if (count < 2) {
-    std::fill(derivatives_.begin(), derivatives_.end(), 0.0);
-    return;
-  }
-  const CubicSpline spline(times_, Eigen::Map<const Matrix>(values_.data(), dimension_, count));
-  Vector rate(dimension_);
-  for (int k = 0; k < count; ++k) {
-    spline.evaluate(times_[k], nullptr, &rate, nullptr);
-    Eigen::Map<Vector>(derivatives_.data() + static_cast<size_t>(k) * dimension_, dimension_) = rate;
-  }
 }
 
 void DenseTrajectory::append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot) {

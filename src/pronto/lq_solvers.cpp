@@ -511,7 +511,7 @@ class DescentState : public OdeSystem {
   /// Sets Ko and vo at t (and local's linearization at t).
   using Gains = std::function<void(double t, Matrix& ko, Vector& vo)>;
   DescentState(LocalModel& local, Gains gains)
-      : local_(local), gains_(std::move(gains)), v_out(local.problem().model->numInput()) {}
+      : v_out(local.problem().model->numInput()), local_(local), gains_(std::move(gains)) {}
   int dimension() const override { return local_.problem().model->numState(); }
   void inputAt(double t, const Vector& z) {
     if (t != cached_time_) {  // rhs and quadrature share the gains at t
@@ -541,21 +541,23 @@ class DescentState : public OdeSystem {
     integrand[0] = local_.a.dot(z) + local_.b.dot(v_);
     return true;
   }
-  // v at the knots; its rates, once the pass is done, from the spline through them
-  // (takeInput).
   void onStep(double t, const Vector& z, bool) override {
-    inputAt(t, z);
-    v_out.append(t, v_, v_);  // (a placeholder rate)
+    // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time.
+    const double eps = 1e-6, start = local_.problem().start_time, end = local_.problem().end_time;
+    const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
+    inputAt(t_hi, z);
+    const Vector v_hi = v_;
+    inputAt(t_lo, z);
+    const Vector v_lo = v_;
+    Vector z_dot;
+    rhs(t, z, z_dot);  // also v_ and ko_ at t
+    v_out.append(t, v_, (v_hi - v_lo) / (t_hi - t_lo) - ko_ * z_dot);
   }
-  DenseTrajectory takeInput() {
-    v_out.setRatesFromSpline();
-    return std::move(v_out);
-  }
+  DenseTrajectory v_out;
 
  private:
   LocalModel& local_;
   Gains gains_;
-  DenseTrajectory v_out;
   Vector vo_, v_, bv_;
   Matrix ko_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
@@ -649,7 +651,7 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   out = outcomeOf(run, "descent direction");
   out.riccati_steps = riccati_steps;
   if (!out.ok) return out;
-  direction.v = state.takeInput();
+  direction.v = std::move(state.v_out);
   direction.descent = run.quadrature[0] + r_end.dot(run.final_state);
   return out;
 }

@@ -36,10 +36,6 @@ class DenseTrajectory {
   /// replaces the last one).
   void append(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& ydot);
 
-  /// Replaces the knot derivatives by those of the C2 cubic spline (not-a-knot ends)
-  /// through the knot values: then the Hermite interpolant is that spline.
-  void setRatesFromSpline();
-
   /// y(t) and ydot(t); t is clamped to [start, end].
   void evaluate(double t, Eigen::Ref<Vector> y) const;
   void evaluate(double t, Eigen::Ref<Vector> y, Eigen::Ref<Vector> ydot) const;
