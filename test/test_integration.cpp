@@ -69,6 +69,34 @@ TEST(Cvodes, ForwardSolutionQuadratureAndDenseOutputMatchTheExactSolution) {
     EXPECT_TRUE(std::any_of(record.times().begin(), record.times().end(), [&](double t) { return std::abs(t - g) < 1e-12; }));
 }
 
+/// A slow state (y' = -y) with a quadrature of a narrow pulse: the state alone would
+/// let CVODES take steps far longer than the pulse.
+class QuietStateBusyIntegrand : public OdeSystem {
+ public:
+  int dimension() const override { return 1; }
+  bool rhs(double, const Vector& y, Vector& ydot) override {
+    ydot = -y;
+    return true;
+  }
+  int quadratureDimension() const override { return 1; }
+  bool quadrature(double t, const Vector& y, Vector& q) override {
+    q.resize(1);
+    q[0] = y[0] + std::exp(-0.5 * std::pow((t - 3.3) / 0.01, 2));  // pulse: area 0.01 sqrt(2 pi)
+    return true;
+  }
+};
+
+TEST(Cvodes, QuadraturesTakePartInTheStepControl) {
+  QuietStateBusyIntegrand system;
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  s.max_step = 10.0;
+  const IntegrationOutcome out = integrator.integrate(system, 0.0, 10.0, Vector::Ones(1), {}, s);
+  ASSERT_TRUE(out.ok()) << out.message;
+  const double exact = (1.0 - std::exp(-10.0)) + 0.01 * std::sqrt(2.0 * M_PI);
+  EXPECT_NEAR(out.quadrature[0], exact, 1e-5 * exact);
+}
+
 TEST(Cvodes, GridOnlyRecordsAndStepsEndingOnTheGrid) {
   const double w = 2.0 * M_PI;
   const std::vector<double> g = grid(0, 2, 0.05);

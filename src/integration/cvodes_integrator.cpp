@@ -334,6 +334,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     useFastOperations(run.q);
     N_VConst(0.0, run.q);
     CVodeQuadInit(run.mem, quadCallback, run.q);
+    // The quadratures (a cost, Dh.zeta) take part in the step control: a running cost
+    // can vary faster than the state (a busy desired trajectory along a quiet
+    // trajectory), and without control CVODES' long steps missed 43 % of a puppet
+    // window's cost.
+    CVodeQuadSStolerances(run.mem, settings.relative_tolerance, settings.absolute_tolerance);
+    CVodeSetQuadErrCon(run.mem, SUNTRUE);
   }
 
   // Stop times strictly between t0 and t1 in the direction of integration, then t1.

@@ -12,7 +12,8 @@
 namespace marionette_morph {
 
 /// y' = g(t, y), optionally with a Jacobian, quadratures (integrals of a function of
-/// the solution, not error-controlled) and a projection onto an invariant manifold.
+/// the solution, error-controlled with the solution's tolerances) and a projection
+/// onto an invariant manifold.
 class OdeSystem {
  public:
   virtual ~OdeSystem() = default;
