@@ -71,14 +71,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       result.message += kPromptStop;
     } else if (!result.trajectory.x.empty()) {
       // Report with inputs linear between the samples, as the results are read.
-      SolverOptions slow = options_;
-      slow.regulator_state_scale = options_.output_regulator_state_scale;
-      slow.regulator_input_scale = options_.output_regulator_input_scale;
+      SolverOptions output = options_;
+      output.regulator_state_scale = options_.output_regulator_state_scale;
+      output.regulator_input_scale = options_.output_regulator_input_scale;
       if (!linearized) linearized.emplace(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
       LocalModel& local = *linearized;
       FeedbackGain gain;
       // Cancellable too: a cancel here returns the continuous iterate at once.
-      const LqOutcome lq = solveRegulator(local, slow, integrator, gain, cancel);
+      const LqOutcome lq = solveRegulator(local, output, integrator, gain, cancel);
       ProjectionOutcome sampled;
       if (lq.ok) sampled = projectOntoSampledInputs(problem_, result.trajectory, gain, options_, integrator, cancel);
       if (lq.cancelled || sampled.cancelled) {

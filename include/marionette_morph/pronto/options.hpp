@@ -38,9 +38,12 @@ struct SolverOptions {
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
-  /// between samples): slow against the output rate, so its one-sample delay is safe.
+  /// between samples; the feedback acts with one sample's delay). As firm as the
+  /// projections' own: a softer one (x1e4, the earlier default) let the puppet's result
+  /// drift from the optimizer's (0-0.5 s CMU window: 15 % above its cost against 4 %;
+  /// 10 s window after 3 iterations: 8x against +0.5 %, or the projection blew up).
   double output_regulator_state_scale = 1.0;
-  double output_regulator_input_scale = 1e4;
+  double output_regulator_input_scale = 10.0;
   /// A descent Riccati solution larger than this (max abs entry) is a conjugate-point
   /// escape: the Newton model is not positive definite, fall back.
   double riccati_bound = 1e9;

@@ -30,7 +30,8 @@ ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const
 /// The admissible trajectory whose inputs are linear between the grid samples (as the
 /// results are reported), tracking `target` with sampled feedback: on [t_k, t_k+1] u
 /// runs linearly from u_k to u_k+1 = u*(t_k+1) + K(t_k+1) (x*(t_k) - x(t_k)). The
-/// gain must be slow against the sample rate (see SolverOptions::output_regulator_*).
+/// feedback acts one sample late: the closed loop must be slow against the sample rate
+/// (see SolverOptions::output_regulator_*).
 ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const TrajectoryPair& target,
                                            const FeedbackGain& gain, const SolverOptions& options,
                                            CvodesIntegrator& integrator, const std::atomic<bool>* cancel = nullptr);
