@@ -1,6 +1,8 @@
 // scripts/morph end to end: a good run's files, and every bad input's one-line error
 // naming the file, the line and the field, with a non-zero exit and no output left.
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -180,6 +182,31 @@ TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
   EXPECT_NE(bad.output.find("bad.bvh:5: expected a number for the OFFSET of Hips, found '}'"), std::string::npos)
       << bad.output;
   EXPECT_FALSE(exists(dir.file("bad.csv")));
+}
+
+/// The number after "key": in a JSON text, from position `from` on (NaN if absent).
+double jsonNumberAfter(const std::string& json, const std::string& key, size_t from = 0) {
+  const size_t at = json.find("\"" + key + "\": ", from);
+  return at == std::string::npos ? std::nan("") : std::stod(json.substr(at + key.size() + 4));
+}
+
+TEST(Cli, PuppetResultIsResampledNearTheOptimizersCost) {
+  // The reported result has inputs linear between samples (re-projected with sampled
+  // feedback). On the first 2 s of the CMU recording, with the puppet's fast start, a
+  // too soft output regulator let that result drift to twice the optimizer's cost.
+  TempDir dir;
+  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
+  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
+  const CliRun run = morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
+                           "/data/mocap/cmu-01_01.bvh --start 0 --duration 2 --options " + options + " --out " + out +
+                           " --report " + report + " --quiet");
+  EXPECT_EQ(run.exit_code, 3) << run.output;  // stopped at the iteration limit
+  const std::string json = readFile(report);
+  EXPECT_EQ(json.find("inputs not resampled"), std::string::npos) << json.substr(0, 600);
+  const double reported = jsonNumberAfter(json, "final_cost");
+  const double optimizer = jsonNumberAfter(json, "cost", json.rfind("\"iteration\": "));  // the last iterate's
+  ASSERT_TRUE(std::isfinite(reported) && std::isfinite(optimizer)) << json.substr(0, 600);
+  EXPECT_NEAR(reported, optimizer, 0.02 * optimizer);
 }
 
 }  // namespace marionette_morph
