@@ -159,16 +159,22 @@ TEST(Cli, BadOptionsFileNamesTheKey) {
 }
 
 }  // namespace
+/// One optimizer iteration of the puppet on a window of the CMU recording (seconds),
+/// writing result.csv and report.json in `dir`.
+CliRun morphPuppetWindow(const TempDir& dir, const std::string& start, const std::string& duration) {
+  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
+  return morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh --start " +
+               start + " --duration " + duration + " --options " + options + " --out " + dir.file("result.csv") +
+               " --report " + dir.file("report.json") + " --quiet");
+}
+
 TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
   // A 0.2 s window of the CMU recording, one iteration: the pipeline from BVH to result
   // on the full puppet (not the benchmark: see benchmark/ for the 10 s morph).
   TempDir dir;
-  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
-  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
-  const CliRun run = morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
-                           "/data/mocap/cmu-01_01.bvh --start 1 --duration 0.2 --options " + options + " --out " + out +
-                           " --report " + report + " --quiet");
+  const CliRun run = morphPuppetWindow(dir, "1", "0.2");
   EXPECT_EQ(run.exit_code, 3) << run.output;  // stopped at the iteration limit
+  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
   const std::string csv = readFile(out);
   EXPECT_EQ(csv.rfind("time,torso_tx,torso_ty,torso_tz,torso_rz", 0), 0u) << csv.substr(0, 200);
   EXPECT_NE(csv.find("left_arm_string_length_ddot"), std::string::npos);
@@ -195,13 +201,9 @@ TEST(Cli, PuppetResultIsResampledNearTheOptimizersCost) {
   // feedback). On the first 2 s of the CMU recording, with the puppet's fast start, a
   // too soft output regulator let that result drift to twice the optimizer's cost.
   TempDir dir;
-  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
-  const std::string out = dir.file("result.csv"), report = dir.file("report.json");
-  const CliRun run = morph("--model puppet --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) +
-                           "/data/mocap/cmu-01_01.bvh --start 0 --duration 2 --options " + options + " --out " + out +
-                           " --report " + report + " --quiet");
+  const CliRun run = morphPuppetWindow(dir, "0", "2");
   EXPECT_EQ(run.exit_code, 3) << run.output;  // stopped at the iteration limit
-  const std::string json = readFile(report);
+  const std::string json = readFile(dir.file("report.json"));
   EXPECT_EQ(json.find("inputs not resampled"), std::string::npos) << json.substr(0, 600);
   const double reported = jsonNumberAfter(json, "final_cost");
   const double optimizer = jsonNumberAfter(json, "cost", json.rfind("\"iteration\": "));  // the last iterate's
