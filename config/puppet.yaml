@@ -73,11 +73,13 @@ optimizer:
   # 10 ms steps at most (0.5 s window: 8 iterations, 1.3 s; 50 ms: 9 iterations, 1.5 s).
   regulator_integration: {stiff: false, max_step: 0.01}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
-  # tabulated every 5 ms (20 ms stalled; the default is the 10 ms grid). The iterates
-  # are stored at the 100 Hz grid; that representation limits how far Dh.zeta can be
-  # driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
+  # tabulated at every 10 ms knot of the grid-stored iterates (20 ms stalled). (This file
+  # said 5 ms until session 6, but the table never is finer than the iterate's knots: 5 ms
+  # ran as 10 ms; truly subdivided, 5 and 2.5 ms changed nothing on the 0-0.5 s window.)
+  # The iterates are stored at the 100 Hz grid; that representation limits how far
+  # Dh.zeta can be driven down (a 0.5 s window stalls at 3e-6 of the cost), so the
   # puppet's convergence tolerance is 1e-5 of the cost.
-  linearization_spacing: 0.005
+  linearization_spacing: 0.01
   tolerance: 1.0e-5
   # The puppet's states and costs are far from zero: an absolute tolerance of 1e-7 (the
   # default 1e-10 serves tiny arm costs) on the iterates' projections. 1e-8 saved a third

@@ -79,8 +79,9 @@ struct SolverOptions {
   /// The result's final projection onto inputs linear between samples (once per
   /// morph): tight, so re-integrating one sample lands on the next to ~1e-6 (1e-5 promised).
   IntegratorSettings output_integration{1e-7, 1e-9, 0.01, 20000, 1e4, true, true, false};
-  /// The linearization A(t), B(t) is computed this far apart (s) along the iterate
-  /// (and at its knots if sparser) and interpolated by a cubic spline. Its
+  /// The linearization A(t), B(t) is computed at the grid times and the iterate's knots,
+  /// thinned to this spacing (s; a spacing below theirs changes nothing), and
+  /// interpolated by a cubic spline. Its
   /// interpolation error is a floor under Dh.zeta: at 20 ms a 2 s arm morph stalled near
   /// 3e-6 of the cost (Newton steps of 1/32, then no acceptable step); at the grid
   /// (10 ms, every knot of a grid-stored iterate) it converges with full Newton steps.
