@@ -8,6 +8,20 @@
 
 namespace marionette_morph {
 
+namespace {
+/// out = lhs * rhs. Small products (the arm's 2 x 8 blocks) as coefficient loops:
+/// Eigen's general product kernels cost several hundred instructions a call in dispatch
+/// and packing at these sizes; large ones (the puppet's) keep the blocked kernels.
+template <class Out, class Lhs, class Rhs>
+void assignProduct(Out&& out, const Lhs& lhs, const Rhs& rhs) {
+  if (lhs.rows() * lhs.cols() * rhs.cols() <= 4096)
+    out.noalias() = lhs.lazyProduct(rhs);
+  else
+    out.noalias() = lhs * rhs;
+}
+}  // namespace
+
+
 // ---------------------------------------------------------------------------
 void parallelFor(int count, int threads, const std::function<void(int first, int stride)>& work) {
   const int workers = std::max(1, std::min(threads, count));
@@ -95,16 +109,38 @@ void LocalModel::at(double t) {
 
 void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
-  const int nq = model.numConfiguration(), nd = model.numDynamic();
-  out.noalias() = A.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
-  out.bottomRows(nq) += m.topRows(nq);
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState();
+  const int cols = static_cast<int>(m.cols());
+  if (static_cast<long>(nx) * nd * cols > 4096) {
+    out.noalias() = A.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
+    out.bottomRows(nq) += m.topRows(nq);
+    return;
+  }
+  out.resize(nx, cols);  // small: plain loops (Eigen's block products cost more in dispatch)
+  for (int j = 0; j < cols; ++j)
+    for (int i = 0; i < nx; ++i) {
+      double sum = i >= nq ? m(i - nq, j) : 0.0;
+      for (int k = 0; k < nd; ++k) sum += A(nq + k, i) * m(nq + k, j);
+      out(i, j) = sum;
+    }
 }
 
 void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
-  out.noalias() = B.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
-  out += m.bottomRows(nu);
+  const int cols = static_cast<int>(m.cols());
+  if (static_cast<long>(nu) * nd * cols > 4096) {
+    out.noalias() = B.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
+    out += m.bottomRows(nu);
+    return;
+  }
+  out.resize(nu, cols);  // small: plain loops
+  for (int j = 0; j < cols; ++j)
+    for (int i = 0; i < nu; ++i) {
+      double sum = m(nq + nd + i, j);
+      for (int k = 0; k < nd; ++k) sum += B(nq + k, i) * m(nq + k, j);
+      out(i, j) = sum;
+    }
 }
 
 void LocalModel::multiplyA(const Vector& z, Vector& out) const {
@@ -112,7 +148,7 @@ void LocalModel::multiplyA(const Vector& z, Vector& out) const {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
   out.resize(z.size());
   out.head(nq) = z.tail(nq);
-  out.segment(nq, nd).noalias() = A.middleRows(nq, nd) * z;
+  assignProduct(out.segment(nq, nd), A.middleRows(nq, nd), z);
   out.tail(nu).setZero();
 }
 
@@ -121,7 +157,7 @@ void LocalModel::multiplyB(const Vector& v, Vector& out) const {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
   out.resize(model.numState());
   out.head(nq).setZero();
-  out.segment(nq, nd).noalias() = B.middleRows(nq, nd) * v;
+  assignProduct(out.segment(nq, nd), B.middleRows(nq, nd), v);
   out.tail(nu) = v;
 }
 
@@ -322,7 +358,7 @@ class RegulatorRiccati : public OdeSystem {
     local_.multiplyATranspose(p_, ap_);
     local_.multiplyBTranspose(p_, bp_);
     rbp_.noalias() = r_inv_.asDiagonal() * bp_;
-    pdot_.noalias() = bp_.transpose() * rbp_;
+    assignProduct(pdot_, bp_.transpose(), rbp_);
     pdot_ -= ap_;
     pdot_ -= ap_.transpose();
     pdot_ -= q_;
@@ -396,7 +432,7 @@ class DescentWeights {
     const int m = local.problem().model->numInput();
     q_cost_ = identity ? Matrix::Identity(n_, n_) : Matrix((2.0 * w.state).asDiagonal());
     ro_inv_ = identity ? Vector::Ones(m) : Vector((2.0 * w.input).cwiseInverse());
-    ro_ = ro_inv_.cwiseInverse().asDiagonal();
+    ro_diagonal_ = ro_inv_.cwiseInverse();
     terminal_ = identity ? Matrix::Identity(n_, n_) : Matrix((2.0 * w.terminal).asDiagonal());
     s_ = Matrix::Zero(n_, local.problem().model->numInput());
     qo_ = q_cost_;
@@ -423,7 +459,7 @@ class DescentWeights {
   }
   LocalModel& local() { return local_; }
   const Matrix& qo() const { return qo_; }
-  const Matrix& ro() const { return ro_; }
+  const Vector& ro_diagonal() const { return ro_diagonal_; }
   const Matrix& p() const { return p_; }
   const Matrix& terminal() const { return terminal_; }
 
@@ -431,8 +467,8 @@ class DescentWeights {
   LocalModel& local_;
   bool newton_;
   int n_;
-  Matrix q_cost_, qo_, ro_, s_, hxx_, p_, terminal_, bp_, br_;
-  Vector ro_inv_;
+  Matrix q_cost_, qo_, s_, hxx_, p_, terminal_, bp_, br_;
+  Vector ro_inv_, ro_diagonal_;
 };
 
 // -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b.
@@ -468,8 +504,8 @@ class DescentRiccati : public OdeSystem {
     w_.gains(y, ko_, vo_);
     const LocalModel& l = w_.local();
     l.multiplyATranspose(w_.p(), ap_);
-    rko_.noalias() = w_.ro() * ko_;
-    pdot_.noalias() = ko_.transpose() * rko_;
+    rko_.noalias() = w_.ro_diagonal().asDiagonal() * ko_;
+    assignProduct(pdot_, ko_.transpose(), rko_);
     pdot_ -= ap_;
     pdot_ -= ap_.transpose();
     pdot_ -= w_.qo();
@@ -477,9 +513,9 @@ class DescentRiccati : public OdeSystem {
     packSymmetric(pdot_, ydot.head(w_.packed()));
     // -r' = A'r + a - Ko' Ro vo   (Ro vo = B'r + b)
     l.multiplyATranspose(y.tail(n_), ar_);
-    rvo_.noalias() = w_.ro() * vo_;
+    rvo_.noalias() = w_.ro_diagonal().asDiagonal() * vo_;
     ydot.tail(n_) = -ar_ - l.a;
-    ydot.tail(n_).noalias() += ko_.transpose() * rvo_;
+    ydot.tail(n_).noalias() += ko_.transpose().lazyProduct(rvo_);
     return true;
   }
   bool hasJacobian() const override { return true; }
@@ -519,7 +555,7 @@ class DescentState : public OdeSystem {
       cached_time_ = t;
     }
     v_ = -vo_;
-    v_.noalias() -= ko_ * z;
+    v_.noalias() -= ko_.lazyProduct(z);
   }
   bool rhs(double t, const Vector& z, Vector& zdot) override {
     inputAt(t, z);
