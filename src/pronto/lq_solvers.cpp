@@ -578,16 +578,23 @@ class DescentState : public OdeSystem {
     return true;
   }
   void onStep(double t, const Vector& z, bool) override {
-    // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time.
+    // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time,
+    // and v, Ko, z' at t interpolated between the two points (to O(eps^2)): two gain
+    // evaluations a knot, not three.
     const double eps = 1e-6, start = local_.problem().start_time, end = local_.problem().end_time;
     const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
-    inputAt(t_hi, z);
-    const Vector v_hi = v_;
-    inputAt(t_lo, z);
-    const Vector v_lo = v_;
-    Vector z_dot;
-    rhs(t, z, z_dot);  // also v_ and ko_ at t
-    v_out.append(t, v_, (v_hi - v_lo) / (t_hi - t_lo) - ko_ * z_dot);
+    const double w = (t - t_lo) / (t_hi - t_lo);
+    rhs(t_hi, z, z_dot_hi_);  // sets v_, ko_ at t_hi
+    v_hi_ = v_;
+    ko_hi_ = ko_;
+    rhs(t_lo, z, z_dot_);
+    v_rate_ = (v_hi_ - v_) / (t_hi - t_lo);
+    v_ += w * (v_hi_ - v_);
+    ko_ += w * (ko_hi_ - ko_);
+    z_dot_ += w * (z_dot_hi_ - z_dot_);
+    v_rate_.noalias() -= ko_.lazyProduct(z_dot_);
+    v_out.append(t, v_, v_rate_);
+    cached_time_ = std::numeric_limits<double>::quiet_NaN();  // ko_, v_ are not the gains at t_lo now
   }
   DenseTrajectory v_out;
 
@@ -596,6 +603,8 @@ class DescentState : public OdeSystem {
   Gains gains_;
   Vector vo_, v_, bv_;
   Matrix ko_;
+  Vector v_hi_, v_rate_, z_dot_, z_dot_hi_;  // onStep's workspace
+  Matrix ko_hi_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
 
