@@ -116,13 +116,18 @@ void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& o
     out.bottomRows(nq) += m.topRows(nq);
     return;
   }
-  out.resize(nx, cols);  // small: plain loops (Eigen's block products cost more in dispatch)
-  for (int j = 0; j < cols; ++j)
+  // Small: dot products of contiguous column pieces (Eigen's block products cost more
+  // in dispatch than the arithmetic here).
+  out.resize(nx, cols);
+  for (int j = 0; j < cols; ++j) {
+    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
     for (int i = 0; i < nx; ++i) {
-      double sum = i >= nq ? m(i - nq, j) : 0.0;
-      for (int k = 0; k < nd; ++k) sum += A(nq + k, i) * m(nq + k, j);
+      const double* a_col = A.data() + static_cast<long>(i) * nx + nq;  // A(nq.., i)
+      double sum = i >= nq ? m_col[i - nq] : 0.0;
+      for (int k = 0; k < nd; ++k) sum += a_col[k] * m_col[nq + k];
       out(i, j) = sum;
     }
+  }
 }
 
 void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
@@ -134,13 +139,17 @@ void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& o
     out += m.bottomRows(nu);
     return;
   }
-  out.resize(nu, cols);  // small: plain loops
-  for (int j = 0; j < cols; ++j)
+  out.resize(nu, cols);  // small: as in multiplyATranspose
+  const int nx = model.numState();
+  for (int j = 0; j < cols; ++j) {
+    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
     for (int i = 0; i < nu; ++i) {
-      double sum = m(nq + nd + i, j);
-      for (int k = 0; k < nd; ++k) sum += B(nq + k, i) * m(nq + k, j);
+      const double* b_col = B.data() + static_cast<long>(i) * nx + nq;  // B(nq.., i)
+      double sum = m_col[nq + nd + i];
+      for (int k = 0; k < nd; ++k) sum += b_col[k] * m_col[nq + k];
       out(i, j) = sum;
     }
+  }
 }
 
 void LocalModel::multiplyA(const Vector& z, Vector& out) const {
