@@ -354,6 +354,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   // Knots in integration order (a backward run's are reversed in place at the end),
   // then handed to the record without a copy.
   std::vector<double> knot_t, knot_y, knot_d;
+  if (record) {  // the grid's knots, and as many again for step ends (no regrowth copies)
+    const size_t expected = (settings.report_every_step ? 2 : 1) * (stops.size() + 1);
+    knot_t.reserve(expected);
+    knot_y.reserve(expected * n);
+    knot_d.reserve(expected * n);
+  }
   auto keep = [&](double tk, const Vector& yk, const Eigen::Ref<const Vector>& dk) {
     knot_t.push_back(tk);
     knot_y.insert(knot_y.end(), yk.data(), yk.data() + n);
