@@ -9,15 +9,42 @@
 namespace marionette_morph {
 
 namespace {
-/// out = lhs * rhs. Small products (the arm's 2 x 8 blocks) as coefficient loops:
-/// Eigen's general product kernels cost several hundred instructions a call in dispatch
-/// and packing at these sizes; large ones (the puppet's) keep the blocked kernels.
+/// Products of up to this many multiply-adds (the arm's 2 x 8 blocks) run as
+/// coefficient loops: Eigen's general product kernels cost several hundred
+/// instructions a call in dispatch and packing at these sizes; larger ones (the
+/// puppet's) keep the blocked kernels.
+constexpr long kSmallProduct = 4096;
+
+/// out = lhs * rhs.
 template <class Out, class Lhs, class Rhs>
 void assignProduct(Out&& out, const Lhs& lhs, const Rhs& rhs) {
-  if (lhs.rows() * lhs.cols() * rhs.cols() <= 4096)
+  if (lhs.rows() * lhs.cols() * rhs.cols() <= kSmallProduct)
     out.noalias() = lhs.lazyProduct(rhs);
   else
     out.noalias() = lhs * rhs;
+}
+
+/// out = f.middleRows(first, count)' m.middleRows(first, count), plus the structural
+/// identity block: row i >= shifted_from also gets m's row i + shift. Small ones as dot
+/// products of contiguous column pieces, the identity term in the same pass.
+void transposedRowsTimes(const Matrix& f, const Eigen::Ref<const Matrix>& m, int first, int count,
+                         int shifted_from, int shift, Matrix& out) {
+  const int rows = static_cast<int>(f.cols()), cols = static_cast<int>(m.cols());
+  if (static_cast<long>(rows) * count * cols > kSmallProduct) {
+    out.noalias() = f.middleRows(first, count).transpose() * m.middleRows(first, count);
+    out.bottomRows(rows - shifted_from) += m.middleRows(shifted_from + shift, rows - shifted_from);
+    return;
+  }
+  out.resize(rows, cols);
+  for (int j = 0; j < cols; ++j) {
+    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
+    for (int i = 0; i < rows; ++i) {
+      const double* f_col = f.data() + static_cast<long>(i) * f.rows() + first;
+      double sum = i >= shifted_from ? m_col[i + shift] : 0.0;
+      for (int k = 0; k < count; ++k) sum += f_col[k] * m_col[first + k];
+      out(i, j) = sum;
+    }
+  }
 }
 }  // namespace
 
@@ -109,47 +136,14 @@ void LocalModel::at(double t) {
 
 void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
-  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState();
-  const int cols = static_cast<int>(m.cols());
-  if (static_cast<long>(nx) * nd * cols > 4096) {
-    out.noalias() = A.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
-    out.bottomRows(nq) += m.topRows(nq);
-    return;
-  }
-  // Small: dot products of contiguous column pieces (Eigen's block products cost more
-  // in dispatch than the arithmetic here).
-  out.resize(nx, cols);
-  for (int j = 0; j < cols; ++j) {
-    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
-    for (int i = 0; i < nx; ++i) {
-      const double* a_col = A.data() + static_cast<long>(i) * nx + nq;  // A(nq.., i)
-      double sum = i >= nq ? m_col[i - nq] : 0.0;
-      for (int k = 0; k < nd; ++k) sum += a_col[k] * m_col[nq + k];
-      out(i, j) = sum;
-    }
-  }
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  transposedRowsTimes(A, m, nq, nd, nq, -nq, out);  // + (0; q rows of m): q' = qdot
 }
 
 void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
-  const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
-  const int cols = static_cast<int>(m.cols());
-  if (static_cast<long>(nu) * nd * cols > 4096) {
-    out.noalias() = B.middleRows(nq, nd).transpose() * m.middleRows(nq, nd);
-    out += m.bottomRows(nu);
-    return;
-  }
-  out.resize(nu, cols);  // small: as in multiplyATranspose
-  const int nx = model.numState();
-  for (int j = 0; j < cols; ++j) {
-    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
-    for (int i = 0; i < nu; ++i) {
-      const double* b_col = B.data() + static_cast<long>(i) * nx + nq;  // B(nq.., i)
-      double sum = m_col[nq + nd + i];
-      for (int k = 0; k < nd; ++k) sum += b_col[k] * m_col[nq + k];
-      out(i, j) = sum;
-    }
-  }
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  transposedRowsTimes(B, m, nq, nd, 0, nq + nd, out);  // + kinematic acceleration rows: q_kin'' = u
 }
 
 void LocalModel::multiplyA(const Vector& z, Vector& out) const {
@@ -594,16 +588,15 @@ class DescentState : public OdeSystem {
     const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
     const double w = (t - t_lo) / (t_hi - t_lo);
     rhs(t_hi, z, z_dot_hi_);  // sets v_, ko_ at t_hi
-    v_hi_ = v_;
-    ko_hi_ = ko_;
-    rhs(t_lo, z, z_dot_);
-    v_rate_ = (v_hi_ - v_) / (t_hi - t_lo);
-    v_ += w * (v_hi_ - v_);
-    ko_ += w * (ko_hi_ - ko_);
-    z_dot_ += w * (z_dot_hi_ - z_dot_);
-    v_rate_.noalias() -= ko_.lazyProduct(z_dot_);
-    v_out.append(t, v_, v_rate_);
-    cached_time_ = std::numeric_limits<double>::quiet_NaN();  // ko_, v_ are not the gains at t_lo now
+    v_at_ = v_;
+    ko_at_ = ko_;
+    rhs(t_lo, z, z_dot_at_);
+    v_rate_ = (v_at_ - v_) / (t_hi - t_lo);
+    v_at_ = v_ + w * (v_at_ - v_);
+    ko_at_ = ko_ + w * (ko_at_ - ko_);
+    z_dot_at_ += w * (z_dot_hi_ - z_dot_at_);
+    v_rate_.noalias() -= ko_at_.lazyProduct(z_dot_at_);
+    v_out.append(t, v_at_, v_rate_);
   }
   DenseTrajectory v_out;
 
@@ -612,8 +605,8 @@ class DescentState : public OdeSystem {
   Gains gains_;
   Vector vo_, v_, bv_;
   Matrix ko_;
-  Vector v_hi_, v_rate_, z_dot_, z_dot_hi_;  // onStep's workspace
-  Matrix ko_hi_;
+  Vector v_at_, v_rate_, z_dot_at_, z_dot_hi_;  // onStep's workspace (v, Ko, z' at the knot)
+  Matrix ko_at_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
 

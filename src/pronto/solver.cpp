@@ -253,15 +253,17 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // O(gamma^2) there, so what remains is the evaluation noise.
     double trial_deviation = 0.0;
     // A trial at gamma must resolve a decrease of about gamma |Dh.zeta|: its projection
-    // integrates at a tolerance in proportion (SolverOptions::trial_tolerance_factor).
+    // integrates at a relative tolerance in proportion (SolverOptions::trial_tolerance_factor).
+    auto trial_tolerance = [&](double g) {
+      const double tight = options_.state_integration.relative_tolerance;
+      if (!(options_.trial_tolerance_factor > 0.0)) return tight;
+      return std::clamp(options_.trial_tolerance_factor * g * std::abs(direction.descent) /
+                            std::max(std::abs(result.cost), 1e-300),
+                        tight, std::max(options_.loosest_trial_tolerance, tight));
+    };
     auto trial_options = [&](double g) {
       SolverOptions o = options_;
-      if (options_.trial_tolerance_factor > 0.0) {
-        const double tight = options_.state_integration.relative_tolerance;
-        o.state_integration.relative_tolerance =
-            std::clamp(options_.trial_tolerance_factor * g * std::abs(direction.descent) / std::max(std::abs(result.cost), 1e-300),
-                       tight, std::max(options_.loosest_trial_tolerance, tight));
-      }
+      o.state_integration.relative_tolerance = trial_tolerance(g);
       return o;
     };
     std::optional<TrialCopies> copies;
@@ -281,7 +283,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
       current = std::move(candidate);
       gamma = g;
-      report.trial_tolerance = trial_options(g).state_integration.relative_tolerance;
+      report.trial_tolerance = trial_tolerance(g);
       return true;
     };
     auto below_noise = [&](double g) { return g * std::abs(direction.descent) < 0.1 * cost_noise; };

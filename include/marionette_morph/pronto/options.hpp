@@ -60,12 +60,12 @@ struct SolverOptions {
   /// The trajectories (iterates, descent directions) are stored at the grid's
   /// resolution; the Riccati solutions at every step (their terminal boundary layers).
   IntegratorSettings state_integration{1e-6, 1e-10, 0.01, 20000, 1e4, true, false, false};
-  /// The line-search trials integrate at the relative tolerance
-  ///   clamp(trial_tolerance_factor |Dh.zeta| / h, state rtol, loosest_trial_tolerance):
+  /// The line-search trial at step gamma integrates at the relative tolerance
+  ///   clamp(trial_tolerance_factor gamma |Dh.zeta| / h, state rtol, loosest_trial_tolerance):
   /// far from the optimum a trial's cost need only resolve a decrease of a sizeable
   /// fraction of h, and at 1e-4 a projection takes 40 % of the steps it takes at 1e-6
-  /// (the arm's cost then differs by ~2e-6 of h). Near the optimum (|Dh.zeta| < 1e-3 h
-  /// with the defaults) the trials, and so the iterates, are at the state tolerance.
+  /// (the arm's cost then differs by ~2e-6 of h). Near the optimum (gamma |Dh.zeta| <
+  /// 1e-3 h with the defaults) the trials, and so the iterates, are at the state tolerance.
   /// 0 turns it off. (The reported result is re-projected at output_integration's
   /// tolerances either way.)
   double trial_tolerance_factor = 1e-3;
