@@ -65,17 +65,19 @@ void forwardKinematics(const Model& model, const VecX<S>& q, const VecX<S>& qd,
   for (int i = 0; i < nb; ++i) {
     const BodyDescription& b = model.description().bodies[i];
     const bool root = b.parent < 0;
+    // Constant model data enters as double (a dual times a double costs a third of a
+    // dual times a dual).
     const Mat3<S> r_joint = root ? Mat3<S>(b.joint_rotation.cast<S>())
-                                 : Mat3<S>(k.rotation[b.parent] * b.joint_rotation.cast<S>());
-    const Vec3<S> axis = r_joint * b.joint_axis.cast<S>();
+                                 : Mat3<S>(k.rotation[b.parent] * b.joint_rotation);
+    const Vec3<S> axis = r_joint * b.joint_axis;
     const Vec3<S> rel_fixed = root ? Vec3<S>(b.joint_origin.cast<S>())
-                                   : Vec3<S>(k.rotation[b.parent] * b.joint_origin.cast<S>());
+                                   : Vec3<S>(k.rotation[b.parent] * b.joint_origin);
     const int var = model.bodyVariable(i);
     const S qi = var >= 0 ? q[var] : S(0.0);
     // rel: joint origin relative to the parent's origin (world frame).
     Vec3<S> rel = rel_fixed;
     if (b.joint_type == JointType::kRevolute) {
-      k.rotation[i] = r_joint * axisRotation<S>(b.joint_axis, qi);
+      k.rotation[i].noalias() = r_joint * axisRotation<S>(b.joint_axis, qi);
     } else {
       k.rotation[i] = r_joint;
       if (b.joint_type == JointType::kPrismatic) rel += axis * qi;
@@ -105,7 +107,7 @@ void forwardKinematics(const Model& model, const VecX<S>& q, const VecX<S>& qd,
     } else if (b.joint_type == JointType::kPrismatic) {
       k.velocity[i] += axis * qdi;
       k.acceleration[i] += axis * qddi;
-      if (!root) k.acceleration[i] += S(2.0) * k.omega[b.parent].cross(axis) * qdi;
+      if (!root) k.acceleration[i] += 2.0 * k.omega[b.parent].cross(axis) * qdi;
     }
   }
 }
@@ -121,7 +123,7 @@ struct StringPoints {
 template <class S>
 Vec3<S> hookPosition(const Model& model, int s, const BodyKinematics<S>& k) {
   const int b = model.stringBody(s);
-  return k.origin[b] + k.rotation[b] * model.description().strings[s].hook_offset.cast<S>();
+  return k.origin[b] + k.rotation[b] * model.description().strings[s].hook_offset;
 }
 inline Vector3 anchorPosition(const Model& model, int s, const Vector& q) {
   Vector3 anchor = model.description().strings[s].anchor_constants;
@@ -138,7 +140,7 @@ StringPoints<S> stringPoints(const Model& model, int s, const BodyKinematics<S>&
   const StringDescription& str = model.description().strings[s];
   const int b = model.stringBody(s);
   StringPoints<S> p;
-  const Vec3<S> off = k.rotation[b] * str.hook_offset.cast<S>();
+  const Vec3<S> off = k.rotation[b] * str.hook_offset;
   p.hook = k.origin[b] + off;
   p.hook_vel = k.velocity[b] + k.omega[b].cross(off);
   p.hook_acc = k.acceleration[b] + k.alpha[b].cross(off) + k.omega[b].cross(k.omega[b].cross(off));
@@ -188,22 +190,25 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
     const S phi_dot = n_w - p.length_vel;
     const S phi_ddot = n.dot(p.hook_acc - p.anchor_acc) + (w.squaredNorm() - n_w * n_w) / dist -
                        p.length_acc;
-    r[nd + s] = phi_ddot + S(2.0 * beta) * phi_dot + S(beta * beta) * phi;
+    r[nd + s] = phi_ddot + (2.0 * beta) * phi_dot + (beta * beta) * phi;
     const int b = model.stringBody(s);
     const Vec3<S> f = n * lambda[s];
     force[b] -= f;  // force[] accumulates what the joint must supply: m a - f_ext
     moment[b] -= (p.hook - k.origin[b]).cross(f);
   }
-  const Vec3<S> gravity = model.description().gravity.cast<S>();
+  const Vector3& gravity = model.description().gravity;
   for (int i = nb - 1; i >= 0; --i) {
     const BodyDescription& b = model.description().bodies[i];
     if (b.mass > 0.0) {
-      const Vec3<S> sc = k.rotation[i] * b.com.cast<S>();
+      const Vec3<S> sc = k.rotation[i] * b.com;
       const Vec3<S> acc_c = k.acceleration[i] + k.alpha[i].cross(sc) +
                             k.omega[i].cross(k.omega[i].cross(sc));
-      const Vec3<S> f_c = S(b.mass) * (acc_c - gravity);
-      const Mat3<S> iw = k.rotation[i] * b.inertia.cast<S>() * k.rotation[i].transpose();
-      const Vec3<S> n_c = iw * k.alpha[i] + k.omega[i].cross(iw * k.omega[i]);
+      const Vec3<S> f_c = b.mass * (acc_c - gravity);
+      // I_world w = R (I (R' w)): three matrix-vector products, not R I R'.
+      const Mat3<S>& rot = k.rotation[i];
+      const Vec3<S> i_alpha = rot * (b.inertia * (rot.transpose() * k.alpha[i]));
+      const Vec3<S> i_omega = rot * (b.inertia * (rot.transpose() * k.omega[i]));
+      const Vec3<S> n_c = i_alpha + k.omega[i].cross(i_omega);
       force[i] += f_c;
       moment[i] += n_c + sc.cross(f_c);
     }
@@ -211,7 +216,7 @@ void inverseDynamicsResidual(const Model& model, const VecX<S>& q, const VecX<S>
     if (var >= 0) {
       const S tau = b.joint_type == JointType::kRevolute ? k.axis[i].dot(moment[i])
                                                          : k.axis[i].dot(force[i]);
-      r[var] = tau + S(b.damping) * qd[var];
+      r[var] = tau + b.damping * qd[var];
     }
     if (b.parent >= 0) {
       force[b.parent] += force[i];
