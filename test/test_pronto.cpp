@@ -397,6 +397,32 @@ TEST(Solver, ATolerancePastTheCostsResolutionEndsConvergedAtTheResolution) {
   }
 }
 
+TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) {
+  // A regulator without its lead time and at the cost's own input weight: at iteration
+  // 1 (measured) its gain's closed loop diverges from the iterate, so re-projecting the
+  // iterate gives 17533 against its 742 and every trial fails. That is not the cost's
+  // integration noise: the solve must not claim convergence (it did, and then reported
+  // the drifted resampling, cost 10454), and it must return the best iterate.
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.threads = 1;
+  options.regulator_lead_time = 0.0;
+  options.regulator_input_scale = 1.0;
+  options.output_regulator_input_scale = 1.0;
+  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  const double initial_cost = r.history.front().cost;
+  if (r.status == SolverStatus::kConverged) {
+    // Only if these settings one day converge for real: at the waving optimum.
+    EXPECT_LT(r.cost, 39.7) << r.message;
+    return;
+  }
+  EXPECT_EQ(r.status, SolverStatus::kLineSearchFailed) << r.message;
+  EXPECT_NE(r.message.find("does not reproduce the iterate"), std::string::npos) << r.message;
+  EXPECT_LT(r.continuous_cost, initial_cost);
+  EXPECT_LE(r.cost, 1.5 * r.continuous_cost) << r.message;  // resampled near it, or not resampled
+  EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
+}
+
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   WavingMorph w;
   ProntoSolver solver(w.problem, w.config.options);

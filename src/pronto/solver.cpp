@@ -56,6 +56,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   CvodesIntegrator integrator, side_integrator;
   SolverResult result;
+  // Sampled inputs (linear between samples, the feedback one sample late) cost a little
+  // more than the continuous ones (the 10 s puppet: 1.5 %, its 0-0.5 s window: 4 %); a
+  // result above this multiple of the optimizer's cost means the output regulator did not
+  // hold the sampled inputs near the iterate, and the continuous inputs are kept.
+  constexpr double kMaxResampledCostRatio = 1.5;
   const char* const kPromptStop = " (prompt stop: the inputs are the optimizer's continuous ones, not resampled)";
   auto within_tolerance = [&](double descent) {
     return std::abs(descent) <= options_.tolerance * std::max(result.cost, 1e-300);
@@ -84,11 +89,16 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (lq.cancelled || sampled.cancelled) {
         result.status = SolverStatus::kCancelled;
         result.message = "cancelled while resampling the result (" + message + ")" + kPromptStop;
-      } else if (lq.ok && sampled.ok) {
+      } else if (lq.ok && sampled.ok && sampled.cost <= kMaxResampledCostRatio * result.cost) {
         result.trajectory = std::move(sampled.trajectory);
         result.cost = sampled.cost;
       } else {
-        result.message += " (inputs not resampled: " + (lq.ok ? sampled.message : lq.message) + ")";
+        char drift[160] = "";
+        if (lq.ok && sampled.ok)
+          std::snprintf(drift, sizeof drift,
+                        "the sampled-input projection drifted from the iterate: cost %.6g against the optimizer's %.6g",
+                        sampled.cost, result.cost);
+        result.message += " (inputs not resampled: " + (!lq.ok ? lq.message : !sampled.ok ? sampled.message : drift) + ")";
       }
     }
     result.wall_time_s = elapsed();
@@ -292,8 +302,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // trial's deviation from the local model. If either is as large as the decrease the
     // direction promises (|Dh.zeta| / 2 for a full Newton step), the cost cannot resolve
     // further progress: converged to the cost's resolution (said so in the message), not
-    // a failed search.
-    double resolution = -1.0;
+    // a failed search. Unless the deviation is far beyond any integration noise (1e-3 of
+    // h, or 10x the tolerance's share if that is larger): then this iteration's regulator
+    // does not reproduce the iterate (its closed loop diverges from it) and no step can
+    // be resolved: a failed search that says so, never a convergence.
+    double resolution = -1.0, base_cost = 0.0;
+    const double noise_limit = std::max(1e-3 * std::abs(result.cost), 10.0 * cost_noise);
     for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
       if (below_noise(gamma)) {
         const Curve here{&result.trajectory.x, &result.trajectory.u};
@@ -302,7 +316,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
           emit();
           return finish(SolverStatus::kCancelled, "cancelled");
         }
-        if (base.ok) resolution = std::max(std::abs(base.cost - result.cost), trial_deviation);
+        if (base.ok) {
+          base_cost = base.cost;
+          resolution = std::max(std::abs(base.cost - result.cost), trial_deviation);
+        }
         break;
       }
       const bool paired = copies && trial + 1 < options_.max_line_search_trials;
@@ -332,6 +349,18 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       accepted = first_accepted || (paired && judge(second_outcome, second_gamma, trial + 1));
       if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
       trial += paired ? 2 : 1;
+    }
+    if (!accepted && resolution > noise_limit) {
+      char text[400];
+      std::snprintf(text, sizeof text,
+                    "the Armijo search found no acceptable step: the projection with this iteration's regulator "
+                    "does not reproduce the iterate (re-projected cost %.6g, the iterate's %.6g; trials at small "
+                    "steps deviate from the local model by %.3g): its feedback does not stabilize the iterate "
+                    "(see the regulator options)",
+                    base_cost, result.cost, trial_deviation);
+      report.note += std::string(report.note.empty() ? "" : "; ") + text;
+      emit();
+      return finish(SolverStatus::kLineSearchFailed, text);
     }
     if (!accepted && resolution >= 0.5 * std::abs(direction.descent)) {
       char text[200];
