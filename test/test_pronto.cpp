@@ -98,6 +98,29 @@ TEST_F(WavingResult, NewtonPhaseConvergesFast) {
   for (size_t k = newton.size() - 3; k + 1 < newton.size(); ++k) EXPECT_LT(newton[k + 1], 0.1 * newton[k]);
 }
 
+TEST_F(WavingResult, ConvergenceThatNewtonPredictsIsCheckedByTheCheaperSteepestDirection) {
+  // After two Newton iterations, the last with a full step, |Dh.zeta| ~ C |Dh.zeta|^2
+  // predicts the next one; below a tenth of the tolerance, the final check is a steepest
+  // direction, and its Dh.zeta (measured, not predicted) meets the tolerance.
+  const auto& h = result_->history;
+  ASSERT_GE(h.size(), 3u);
+  const IterationReport &check = h.back(), &last = h[h.size() - 2], &before = h[h.size() - 3];
+  EXPECT_EQ(check.method, DescentMethod::kSteepest);
+  EXPECT_NE(check.note.find("convergence checked by steepest descent"), std::string::npos) << check.note;
+  EXPECT_EQ(last.method, DescentMethod::kNewton);
+  EXPECT_EQ(last.step, 1.0);
+  EXPECT_EQ(before.method, DescentMethod::kNewton);
+  EXPECT_LE(std::abs(check.descent), waving_->config.options.tolerance * check.cost);
+  // Every other iteration after the first Newton one is Newton.
+  bool newton_seen = false;
+  for (size_t k = 0; k + 1 < h.size(); ++k) {
+    if (newton_seen) {
+      EXPECT_EQ(h[k].method, DescentMethod::kNewton) << "iteration " << k;
+    }
+    newton_seen = newton_seen || h[k].method == DescentMethod::kNewton;
+  }
+}
+
 TEST_F(WavingResult, TrialsAreLooseFarOutAndTightAtTheOptimumWithTheSameResult) {
   // The line-search projections integrate at a tolerance in proportion to the decrease
   // they must resolve: loose in the steepest phase, the state tolerance at the end.

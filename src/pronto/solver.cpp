@@ -144,7 +144,29 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // After a failed attempt: wait, and try again only once Dh.zeta has come down.
     const bool newton_due = iteration >= newton_not_before &&
                             (result.history.empty() || std::abs(result.history.back().descent) < newton_retry_below);
-    const bool try_newton = iteration >= options_.steepest_iterations && newton_ready && newton_due;
+    // Newton near the optimum: |Dh.zeta| falls quadratically, |D(k+1)| ~ C |D(k)|^2, with
+    // C from the last two Newton iterations. When that predicts convergence with a margin
+    // of ten, convergence is checked with the (2-3x cheaper) steepest direction instead:
+    // the same criterion in the Gauss-Newton metric. If it is not met, that direction is
+    // this iteration's (and the next one may be Newton again).
+    double predicted_descent = -1.0;
+    if (result.history.size() >= 2) {
+      const IterationReport& last = result.history.back();
+      const IterationReport& before = result.history[result.history.size() - 2];
+      if (last.method == DescentMethod::kNewton && before.method == DescentMethod::kNewton && last.step == 1.0 &&
+          before.descent != 0.0)
+        predicted_descent = std::abs(last.descent) / (before.descent * before.descent) * last.descent * last.descent;
+    }
+    const bool check_by_steepest =
+        predicted_descent >= 0.0 && predicted_descent <= 0.1 * options_.tolerance * std::abs(result.cost);
+    const bool try_newton =
+        iteration >= options_.steepest_iterations && newton_ready && newton_due && !check_by_steepest;
+    if (check_by_steepest) {
+      char text[160];
+      std::snprintf(text, sizeof text, "convergence checked by steepest descent (Newton predicted |Dh.zeta| %.2g)",
+                    predicted_descent);
+      report.note = text;
+    }
     // A steepest-descent direction does not need the regulator: on two threads it is
     // computed beside it, on copies of the problem and iterate (per-object caches).
     DescentDirection steepest;
