@@ -59,7 +59,11 @@ struct SolverOptions {
   /// (A trial projection over its step budget counts as failed.)
   /// The trajectories (iterates, descent directions) are stored at the grid's
   /// resolution; the Riccati solutions at every step (their terminal boundary layers).
-  IntegratorSettings state_integration{1e-6, 1e-10, 0.01, 20000, 1e4, true, false, false};
+  /// Projection steps up to 50 ms: at 10 ms (the grid) most of the arm's early steps sat
+  /// at the limit (1.3 % more instructions; the same iterations and cost to 3e-7; the
+  /// puppet's 0.25 s window -1 %). The LQ solves keep 10 ms: at 50 ms a 2 s arm morph at
+  /// a tolerance past the cost's resolution ended in a failed search, not converged.
+  IntegratorSettings state_integration{1e-6, 1e-10, 0.05, 20000, 1e4, true, false, false};
   /// The line-search trial at step gamma integrates at the relative tolerance
   ///   clamp(trial_tolerance_factor gamma |Dh.zeta| / h, state rtol, loosest_trial_tolerance):
   /// far from the optimum a trial's cost need only resolve a decrease of a sizeable
