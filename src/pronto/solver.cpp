@@ -65,9 +65,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   auto within_tolerance = [&](double descent) {
     return std::abs(descent) <= options_.tolerance * std::max(result.cost, 1e-300);
   };
-  // The linearization about result.trajectory (reset when the iterate moves): the final
-  // resampling reuses the last iteration's.
+  // The linearization and the regulator about result.trajectory (reset when the iterate
+  // moves): the final resampling reuses the last iteration's (the regulator if the output
+  // regulator's weights are the same).
   std::optional<LocalModel> linearized;
+  std::optional<FeedbackGain> regulated;
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
     result.message = message;
@@ -81,9 +83,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       output.regulator_input_scale = options_.output_regulator_input_scale;
       if (!linearized) linearized.emplace(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
       LocalModel& local = *linearized;
-      FeedbackGain gain;
+      const bool same_regulator = regulated && output.regulator_state_scale == options_.regulator_state_scale &&
+                                  output.regulator_input_scale == options_.regulator_input_scale;
+      FeedbackGain own_gain;
+      LqOutcome lq;
+      lq.ok = true;
       // Cancellable too: a cancel here returns the continuous iterate at once.
-      const LqOutcome lq = solveRegulator(local, output, integrator, gain, cancel);
+      if (!same_regulator) lq = solveRegulator(local, output, integrator, own_gain, cancel);
+      const FeedbackGain& gain = same_regulator ? *regulated : own_gain;
       ProjectionOutcome sampled;
       if (lq.ok) sampled = projectOntoSampledInputs(problem_, result.trajectory, gain, options_, integrator, cancel);
       if (lq.cancelled || sampled.cancelled) {
@@ -187,11 +194,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         }
       });
     }
-    FeedbackGain regulator;
+    FeedbackGain& regulator = regulated.emplace();
     LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
     if (side.joinable()) side.join();
     if (side_failure) std::rethrow_exception(side_failure);
     if (!lq.ok) {
+      regulated.reset();
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
       return finish(SolverStatus::kFailed, lq.message);
     }
@@ -404,7 +412,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.step = gamma;
     report.line_search_s = lap();
     emit();
-    linearized.reset();  // it refers to the iterate being replaced
+    linearized.reset();  // they refer to the iterate being replaced
+    regulated.reset();
     result.trajectory = std::move(current.trajectory);
     result.cost = current.cost;
     result.iterations = iteration + 1;
