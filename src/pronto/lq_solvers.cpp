@@ -691,10 +691,7 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
     };
   }
   DescentState state(local, gains);
-  // A trajectory like the projections' (stored at the grid, as long steps as they take):
-  // their step limit, blow-up bound and record; the LQ solves' tolerances.
   settings.blow_up_bound = options.state_integration.blow_up_bound;
-  settings.max_step = options.state_integration.max_step;
   settings.report_every_step = options.state_integration.report_every_step;
   const long riccati_steps = out.riccati_steps;
   run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
