@@ -446,6 +446,35 @@ TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) 
   EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
 }
 
+TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIteration) {
+  // The waving morph at a tolerance of 1e-8 of the cost: after iteration 11 the quadratic
+  // model predicts |Dh.zeta| 5e-9 (below a tenth of the tolerance, 4e-7), the steepest
+  // direction measures ~3e-6 (the cost's resolution), so the same iteration computes
+  // Newton after all (which at this resolution may fail and fall back to the steepest
+  // direction already at hand), and the solve ends converged at the resolution. (The
+  // puppet's 1.0-1.5 s window took this path at its own tolerance in one run and not in
+  // another: its steepest |Dh.zeta| there is at its resolution too.)
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.threads = 1;
+  options.tolerance = 1e-8;
+  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+  int checks_not_met = 0;
+  for (const IterationReport& h : r.history) {
+    if (h.note.find("convergence checked by steepest descent") == std::string::npos) continue;
+    if (h.note.find("not met") == std::string::npos) continue;
+    ++checks_not_met;
+    // Newton was computed: it is the direction, or it failed and the note says so.
+    EXPECT_TRUE(h.method == DescentMethod::kNewton || h.note.find("Newton direction") != std::string::npos ||
+                h.note.find("Newton descent Riccati") != std::string::npos)
+        << h.note;
+  }
+  EXPECT_GE(checks_not_met, 1);
+  EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
+  EXPECT_LE(r.iterations, 15);
+}
+
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   WavingMorph w;
   ProntoSolver solver(w.problem, w.config.options);

@@ -153,9 +153,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                             (result.history.empty() || std::abs(result.history.back().descent) < newton_retry_below);
     // Newton near the optimum: |Dh.zeta| falls quadratically, |D(k+1)| ~ C |D(k)|^2, with
     // C from the last two Newton iterations. When that predicts convergence with a margin
-    // of ten, convergence is checked with the (2-3x cheaper) steepest direction instead:
-    // the same criterion in the Gauss-Newton metric. If it is not met, that direction is
-    // this iteration's (and the next one may be Newton again).
+    // of ten, convergence is checked first with the (2-3x cheaper) steepest direction: the
+    // same criterion in the Gauss-Newton metric. If that is not met (the metrics can
+    // differ: the puppet's 0.5 s window, 16x), the Newton direction is computed after all.
     double predicted_descent = -1.0;
     if (result.history.size() >= 2) {
       const IterationReport& last = result.history.back();
@@ -164,10 +164,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
           before.descent != 0.0)
         predicted_descent = std::abs(last.descent) / (before.descent * before.descent) * last.descent * last.descent;
     }
-    const bool check_by_steepest =
-        predicted_descent >= 0.0 && predicted_descent <= 0.1 * options_.tolerance * std::abs(result.cost);
-    const bool try_newton =
-        iteration >= options_.steepest_iterations && newton_ready && newton_due && !check_by_steepest;
+    const bool newton_allowed = iteration >= options_.steepest_iterations && newton_ready && newton_due;
+    const bool check_by_steepest = newton_allowed && predicted_descent >= 0.0 &&
+                                   predicted_descent <= 0.1 * options_.tolerance * std::abs(result.cost);
+    bool try_newton = newton_allowed && !check_by_steepest;
     if (check_by_steepest) {
       char text[160];
       std::snprintf(text, sizeof text, "convergence checked by steepest descent (Newton predicted |Dh.zeta| %.2g)",
@@ -208,6 +208,20 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // 2. Descent direction: Newton when allowed, with fall-back.
     DescentDirection direction;
     bool have_direction = false;
+    // The steepest direction, computed here unless the side thread has.
+    const bool steepest_on_side = !side_iterate.x.empty();
+    auto solveSteepest = [&] {
+      if (!steepest_on_side) steepest_lq = solveDescent(local, false, options_, integrator, steepest, cancel);
+    };
+    if (check_by_steepest) {
+      solveSteepest();
+      if (steepest_lq.ok && !within_tolerance(steepest.descent)) {
+        try_newton = true;  // keep `steepest` for a fall-back
+        char text[160];
+        std::snprintf(text, sizeof text, "; not met (steepest |Dh.zeta| %.2g): Newton", std::abs(steepest.descent));
+        report.note += text;
+      }
+    }
     if (try_newton) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
@@ -223,7 +237,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         have_direction = true;
         report.method = DescentMethod::kNewton;
       } else {
-        report.note = lq.ok ? "Newton direction was not a descent direction" : lq.message;
+        report.note += std::string(report.note.empty() ? "" : "; ") +
+                       (lq.ok ? "Newton direction was not a descent direction" : lq.message);
         // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
         // |Dh.zeta| is below 0.3 of what it was (the Newton model is not positive
         // definite this far out).
@@ -233,12 +248,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       }
     }
     if (!have_direction) {
-      if (side_iterate.x.empty()) {
-        lq = solveDescent(local, false, options_, integrator, direction, cancel);
-      } else {
-        lq = steepest_lq;
-        direction = std::move(steepest);
-      }
+      if (!check_by_steepest) solveSteepest();
+      lq = steepest_lq;
+      direction = std::move(steepest);
       if (!lq.ok) {
         if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
         return finish(SolverStatus::kFailed, lq.message);
