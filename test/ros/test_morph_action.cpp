@@ -145,7 +145,13 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
   }
   std::string methods;
   for (const auto& f : feedback.items) methods += f.method + " ";
-  EXPECT_EQ(feedback.items.back().method, "newton") << "methods per iteration: " << methods;
+  // The Newton phase is reached and ends the solve: the last iteration is Newton, or the
+  // steepest convergence check that follows two Newton steps predicting convergence.
+  ASSERT_GE(feedback.items.size(), 3u);
+  const size_t n = feedback.items.size();
+  EXPECT_EQ(feedback.items[n - 2].method, "newton") << "methods per iteration: " << methods;
+  EXPECT_TRUE(feedback.items[n - 1].method == "newton" || feedback.items[n - 3].method == "newton")
+      << "methods per iteration: " << methods;
   // The strings pull everywhere on this motion.
   for (const auto& p : result->strings.points) ASSERT_GT(p.strings[0].tension, 0.0);
 
