@@ -97,30 +97,43 @@ const bool kFullPuppet = [] {
   return true;
 }();
 
-/// From setting the cancel flag to solve() returning (the 0.2 s target), the flag set
-/// 0.3, 0.4, ..., 0.7 s into the 10 s arm morph (mid-optimization to its final resampling).
+/// From setting the cancel flag to solve() returning (the 0.2 s target), the flag set at
+/// 10 %, 25 %, ..., 70 % of an uncancelled run's time into the 10 s arm morph
+/// (mid-optimization; a fixed 0.3 to 0.7 s once fell after the morph had finished, and
+/// measured nothing). Only runs that did end cancelled count (`not_cancelled` says how
+/// many did not).
 void BM_CancelLatency(benchmark::State& state) {
   const MorphConfig config = loadMorphConfig("paper_arm");
   const MorphProblem problem = buildMorphProblem(config, repeated(1));
   const TrajectoryPair initial =
       constantTrajectory(problem.start_time, problem.end_time, problem.initial_state, Vector::Zero(2));
+  const double uncancelled_s = ProntoSolver(problem, config.options).solve(initial).wall_time_s;
   double worst = 0.0;
+  int not_cancelled = 0;
   for (auto _ : state) {
     std::atomic<bool> cancel{false};
     ProntoSolver solver(problem, config.options);
+    const double at_s = uncancelled_s * (0.1 + 0.15 * static_cast<double>(state.iterations()));
     std::chrono::steady_clock::time_point requested;
     std::thread canceller([&] {
-      std::this_thread::sleep_for(std::chrono::milliseconds(300 + 100 * state.iterations()));
+      std::this_thread::sleep_for(std::chrono::duration<double>(at_s));
       requested = std::chrono::steady_clock::now();
       cancel = true;
     });
-    solver.solve(initial, nullptr, &cancel);
-    const double latency = std::chrono::duration<double>(std::chrono::steady_clock::now() - requested).count();
+    const SolverResult result = solver.solve(initial, nullptr, &cancel);
+    const auto returned = std::chrono::steady_clock::now();
     canceller.join();
+    const double latency = std::chrono::duration<double>(returned - requested).count();
+    if (result.status != SolverStatus::kCancelled) {
+      ++not_cancelled;
+      state.SetIterationTime(0.0);
+      continue;
+    }
     worst = std::max(worst, latency);
     state.SetIterationTime(latency);
   }
   state.counters["worst_latency_s"] = worst;
+  state.counters["not_cancelled"] = not_cancelled;
 }
 BENCHMARK(BM_CancelLatency)->UseManualTime()->Iterations(5)->Unit(benchmark::kMillisecond);
 
