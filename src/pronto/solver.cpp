@@ -154,8 +154,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // Newton near the optimum: |Dh.zeta| falls quadratically, |D(k+1)| ~ C |D(k)|^2, with
     // C from the last two Newton iterations. When that predicts convergence with a margin
     // of ten, convergence is checked first with the (2-3x cheaper) steepest direction: the
-    // same criterion in the Gauss-Newton metric. If that is not met (the metrics can
-    // differ: the puppet's 0.5 s window, 16x), the Newton direction is computed after all.
+    // same criterion in the Gauss-Newton metric. If that is not met (the metrics differ,
+    // and near the cost's resolution both are noisy: on the puppet's 1.0-1.5 s window the
+    // steepest |Dh.zeta| was 1.5e-3 where Newton had predicted 9e-5 and then measured
+    // 7.6e-4, within the tolerance), the Newton direction is computed after all.
     double predicted_descent = -1.0;
     if (result.history.size() >= 2) {
       const IterationReport& last = result.history.back();
