@@ -100,8 +100,8 @@ const bool kFullPuppet = [] {
 /// From setting the cancel flag to solve() returning (the 0.2 s target), the flag set at
 /// 10 %, 25 %, ..., 70 % of an uncancelled run's time into the 10 s arm morph
 /// (mid-optimization; a fixed 0.3 to 0.7 s once fell after the morph had finished, and
-/// measured nothing). Only runs that did end cancelled count (`not_cancelled` says how
-/// many did not).
+/// measured nothing). A run that does not end cancelled stops the benchmark with an
+/// error: it measured nothing.
 void BM_CancelLatency(benchmark::State& state) {
   const MorphConfig config = loadMorphConfig("paper_arm");
   const MorphProblem problem = buildMorphProblem(config, repeated(1));
@@ -109,7 +109,6 @@ void BM_CancelLatency(benchmark::State& state) {
       constantTrajectory(problem.start_time, problem.end_time, problem.initial_state, Vector::Zero(2));
   const double uncancelled_s = ProntoSolver(problem, config.options).solve(initial).wall_time_s;
   double worst = 0.0;
-  int not_cancelled = 0;
   for (auto _ : state) {
     std::atomic<bool> cancel{false};
     ProntoSolver solver(problem, config.options);
@@ -125,15 +124,13 @@ void BM_CancelLatency(benchmark::State& state) {
     canceller.join();
     const double latency = std::chrono::duration<double>(returned - requested).count();
     if (result.status != SolverStatus::kCancelled) {
-      ++not_cancelled;
-      state.SetIterationTime(0.0);
-      continue;
+      state.SkipWithError("the morph ended before the cancel took effect: nothing measured");
+      break;
     }
     worst = std::max(worst, latency);
     state.SetIterationTime(latency);
   }
   state.counters["worst_latency_s"] = worst;
-  state.counters["not_cancelled"] = not_cancelled;
 }
 BENCHMARK(BM_CancelLatency)->UseManualTime()->Iterations(5)->Unit(benchmark::kMillisecond);
 

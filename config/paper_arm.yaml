@@ -23,9 +23,9 @@ output_rate: 100
 optimizer:
   # One thread: the arm's solves are a few ms each, and running the steepest direction
   # beside the regulator and the line-search trials in pairs made the 10 s morph slower
-  # on this 2-core machine (0.41-0.48 s against 0.34-0.36 s; with only the parallel
-  # linearization, the same as one thread). The puppet gains from two (0.5 s window:
-  # 0.81 s against 1.2-1.4 s).
+  # on this 2-core machine (alternating runs: 0.41-0.48 s against 0.35-0.39 s; with only
+  # the parallel linearization and Newton terms, the same as one thread). The puppet
+  # gains from two (0.5 s window: 0.81 s against 1.2-1.4 s).
   threads: 1
   max_iterations: 50
   tolerance: 1.0e-6
