@@ -31,7 +31,7 @@ set(ROS_COMPONENTS roscpp actionlib actionlib_msgs std_msgs std_srvs geometry_ms
 find_package(catkin REQUIRED COMPONENTS message_generation ${ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
-find_package(SUNDIALS REQUIRED COMPONENTS cvodes nvecserial sunmatrixdense sunlinsoldense)
+find_package(SUNDIALS REQUIRED COMPONENTS cvodes arkode nvecserial sunmatrixdense sunlinsoldense)
 find_package(urdfdom REQUIRED)  # the URDF parser only (no ROS): model files
 
 add_message_files(FILES
@@ -76,7 +76,7 @@ add_library(marionette_morph_core STATIC
 target_include_directories(marionette_morph_core PUBLIC include)
 find_package(Threads REQUIRED)
 target_link_libraries(marionette_morph_core PUBLIC Eigen3::Eigen yaml-cpp
-  SUNDIALS::cvodes SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense
+  SUNDIALS::cvodes SUNDIALS::arkode SUNDIALS::nvecserial SUNDIALS::sunmatrixdense SUNDIALS::sunlinsoldense
   urdfdom::urdfdom_model Threads::Threads)
 target_compile_definitions(marionette_morph_core PUBLIC
   MARIONETTE_MORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -48,25 +48,29 @@ std::vector<double> grid(double t0, double t1, double dt) {
 }
 
 TEST(Cvodes, ForwardSolutionQuadratureAndDenseOutputMatchTheExactSolution) {
-  const double w = 2.0 * M_PI;
-  Oscillator osc(w);
-  CvodesIntegrator integrator;
-  IntegratorSettings s;
-  DenseTrajectory record;
-  const IntegrationOutcome out = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s, &record);
-  ASSERT_TRUE(out.ok()) << out.message;
-  EXPECT_NEAR(out.final_state[0], std::cos(w * 2.0), 1e-6);
-  EXPECT_NEAR(out.quadrature[0], 1.0 + std::sin(4 * w) / (4 * w), 1e-6);  // integral of cos^2 over [0, 2]
-  for (double t = 0.0; t <= 2.0; t += 0.0137) {
-    Vector y(2), yd(2);
-    record.evaluate(t, y, yd);
-    EXPECT_NEAR(y[0], std::cos(w * t), 1e-6) << t;
-    EXPECT_NEAR(yd[0], -w * std::sin(w * t), 1e-4) << t;
+  for (const bool explicit_rk : {false, true}) {  // BDF, and ARKODE's explicit Runge-Kutta
+    SCOPED_TRACE(explicit_rk ? "explicit Runge-Kutta" : "BDF");
+    const double w = 2.0 * M_PI;
+    Oscillator osc(w);
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.explicit_runge_kutta = explicit_rk;
+    DenseTrajectory record;
+    const IntegrationOutcome out = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s, &record);
+    ASSERT_TRUE(out.ok()) << out.message;
+    EXPECT_NEAR(out.final_state[0], std::cos(w * 2.0), 1e-6);
+    EXPECT_NEAR(out.quadrature[0], 1.0 + std::sin(4 * w) / (4 * w), 1e-6);  // integral of cos^2 over [0, 2]
+    for (double t = 0.0; t <= 2.0; t += 0.0137) {
+      Vector y(2), yd(2);
+      record.evaluate(t, y, yd);
+      EXPECT_NEAR(y[0], std::cos(w * t), 1e-6) << t;
+      EXPECT_NEAR(yd[0], -w * std::sin(w * t), 1e-4) << t;
+    }
+    // Every grid time is reported and is a knot of the record.
+    EXPECT_EQ(osc.grid_hits.size(), 21u);
+    for (double g : grid(0, 2, 0.1))
+      EXPECT_TRUE(std::any_of(record.times().begin(), record.times().end(), [&](double t) { return std::abs(t - g) < 1e-12; }));
   }
-  // Every grid time is reported and is a knot of the record.
-  EXPECT_EQ(osc.grid_hits.size(), 21u);
-  for (double g : grid(0, 2, 0.1))
-    EXPECT_TRUE(std::any_of(record.times().begin(), record.times().end(), [&](double t) { return std::abs(t - g) < 1e-12; }));
 }
 
 /// A slow state (y' = -y) with a quadrature of a narrow pulse: the state alone would
@@ -147,16 +151,20 @@ TEST(DenseTrajectory, LinearInterpolationRepresentsAPiecewiseLinearFunctionExact
 }
 
 TEST(Cvodes, BackwardIntegrationRecordsInIncreasingTime) {
-  Oscillator osc(1.0);
-  CvodesIntegrator integrator;
-  DenseTrajectory record;
-  const IntegrationOutcome out =
-      integrator.integrate(osc, 3.0, 0.0, Eigen::Vector2d(std::cos(3.0), -std::sin(3.0)), {}, IntegratorSettings(), &record);
-  ASSERT_TRUE(out.ok());
-  EXPECT_NEAR(out.final_state[0], 1.0, 1e-6);
-  EXPECT_DOUBLE_EQ(record.startTime(), 0.0);
-  EXPECT_DOUBLE_EQ(record.endTime(), 3.0);
-  EXPECT_NEAR(record(1.5)[0], std::cos(1.5), 1e-6);
+  for (const bool explicit_rk : {false, true}) {
+    Oscillator osc(1.0);
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.explicit_runge_kutta = explicit_rk;
+    DenseTrajectory record;
+    const IntegrationOutcome out =
+        integrator.integrate(osc, 3.0, 0.0, Eigen::Vector2d(std::cos(3.0), -std::sin(3.0)), {}, s, &record);
+    ASSERT_TRUE(out.ok()) << explicit_rk;
+    EXPECT_NEAR(out.final_state[0], 1.0, 1e-6);
+    EXPECT_DOUBLE_EQ(record.startTime(), 0.0);
+    EXPECT_DOUBLE_EQ(record.endTime(), 3.0);
+    EXPECT_NEAR(record(1.5)[0], std::cos(1.5), 1e-6);
+  }
 }
 
 class Exploding : public OdeSystem {
@@ -169,14 +177,17 @@ class Exploding : public OdeSystem {
 };
 
 TEST(Cvodes, BlowUpIsAFailureWithAReasonNotACrash) {
-  Exploding e;
-  CvodesIntegrator integrator;
-  IntegratorSettings s;
-  s.blow_up_bound = 1e3;
-  const IntegrationOutcome out = integrator.integrate(e, 0.0, 2.0, Vector::Ones(1), {}, s);
-  EXPECT_EQ(out.status, IntegrationStatus::kFailed);
-  EXPECT_NE(out.message.find("blow-up"), std::string::npos) << out.message;
-  EXPECT_LT(out.time_reached, 1.0);
+  for (const bool explicit_rk : {false, true}) {
+    Exploding e;
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.blow_up_bound = 1e3;
+    s.explicit_runge_kutta = explicit_rk;
+    const IntegrationOutcome out = integrator.integrate(e, 0.0, 2.0, Vector::Ones(1), {}, s);
+    EXPECT_EQ(out.status, IntegrationStatus::kFailed) << explicit_rk;
+    EXPECT_NE(out.message.find("blow-up"), std::string::npos) << out.message;
+    EXPECT_LT(out.time_reached, 1.0);
+  }
 }
 
 TEST(Cvodes, TooManyStepsIsAFailure) {
@@ -235,11 +246,110 @@ TEST(Cvodes, AProratedBudgetStopsASolutionThatSpendsItsStepsEarly) {
 }
 
 TEST(Cvodes, ASetCancelFlagStopsTheIntegration) {
-  Oscillator osc(1.0);
+  for (const bool explicit_rk : {false, true}) {
+    Oscillator osc(1.0);
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.explicit_runge_kutta = explicit_rk;
+    std::atomic<bool> cancel{true};
+    const IntegrationOutcome out = integrator.integrate(osc, 0.0, 100.0, Eigen::Vector2d(1, 0), {}, s, nullptr, &cancel);
+    EXPECT_EQ(out.status, IntegrationStatus::kCancelled) << explicit_rk;
+  }
+}
+
+// --- ARKODE's explicit Runge-Kutta (IntegratorSettings::explicit_runge_kutta) ---
+
+/// A damped oscillator driven by an input linear between grid samples (set at each grid
+/// time, as the sampled-input projection does): the right-hand side has a kink at every
+/// grid time.
+class SampledDrive : public OdeSystem {
+ public:
+  explicit SampledDrive(std::vector<double> grid) : grid_(std::move(grid)) {}
+  int dimension() const override { return 2; }
+  static double sample(double t) { return std::sin(3.0 * t) + 0.5 * std::cos(11.0 * t); }
+  bool rhs(double t, const Vector& y, Vector& ydot) override {
+    const double s = std::clamp((t - t_k_) / (t_next_ - t_k_), 0.0, 1.0);
+    ydot.resize(2);
+    ydot << y[1], -40.0 * y[0] - 0.5 * y[1] + (1.0 - s) * u_k_ + s * u_next_;
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double, const Vector&, Eigen::Ref<Matrix> j) override {
+    j << 0, 1, -40.0, -0.5;
+    return true;
+  }
+  void onStep(double t, const Vector&, bool on_grid) override {
+    if (!on_grid) return;
+    const auto next = std::upper_bound(grid_.begin(), grid_.end(), t + 1e-12);
+    t_k_ = t;
+    u_k_ = sample(t);
+    t_next_ = next == grid_.end() ? t + 1.0 : *next;
+    u_next_ = next == grid_.end() ? u_k_ : sample(t_next_);
+  }
+
+ private:
+  std::vector<double> grid_;
+  double t_k_ = 0.0, t_next_ = 1.0, u_k_ = 0.0, u_next_ = 0.0;
+};
+
+TEST(ExplicitRungeKutta, FollowsALawThatChangesAtTheGridInFewerStepsThanBdf) {
+  const std::vector<double> g = grid(0, 3, 0.01);
   CvodesIntegrator integrator;
-  std::atomic<bool> cancel{true};
-  const IntegrationOutcome out = integrator.integrate(osc, 0.0, 100.0, Eigen::Vector2d(1, 0), {}, IntegratorSettings(), nullptr, &cancel);
-  EXPECT_EQ(out.status, IntegrationStatus::kCancelled);
+  auto run = [&](IntegratorSettings s, DenseTrajectory* record) {
+    s.steps_end_on_grid = true;
+    SampledDrive drive(g);
+    return integrator.integrate(drive, 0.0, 3.0, Eigen::Vector2d(0.1, 0.0), g, s, record);
+  };
+  IntegratorSettings oracle{1e-12, 1e-14, 0.01, 1e6, 1e6};
+  IntegratorSettings bdf{1e-7, 1e-9, 0.01, 20000, 1e4}, erk = bdf;
+  erk.explicit_runge_kutta = true;
+  DenseTrajectory exact, record;
+  const IntegrationOutcome reference = run(oracle, &exact), b = run(bdf, nullptr), e = run(erk, &record);
+  ASSERT_TRUE(reference.ok() && b.ok() && e.ok()) << reference.message << b.message << e.message;
+  double worst = 0.0;
+  for (double t : g) worst = std::max(worst, (record(t) - exact(t)).lpNorm<Eigen::Infinity>());
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_NEAR(e.final_state[0], reference.final_state[0], 1e-6);
+  // One-step restarts at the kinks: fewer steps than BDF, whose history spans them.
+  EXPECT_LT(e.steps, b.steps);
+  std::printf("steps over 300 kinks: explicit RK %ld, BDF %ld; worst error %.2e\n", e.steps, b.steps, worst);
+}
+
+/// A radial growth r' = 0.3 r that the projection onto the unit circle removes, and a
+/// rotation at 2 r^2 rad/s: the angle tells whether the integration went on from the
+/// projected states.
+class DriftingRotation : public OdeSystem {
+ public:
+  int dimension() const override { return 2; }
+  bool rhs(double, const Vector& y, Vector& ydot) override {
+    const double rate = 2.0 * y.squaredNorm();
+    ydot.resize(2);
+    ydot << -rate * y[1] + 0.3 * y[0], rate * y[0] + 0.3 * y[1];
+    return true;
+  }
+  bool hasProjection() const override { return true; }
+  bool project(double, Vector& y) override {
+    y /= y.norm();
+    return true;
+  }
+};
+
+TEST(ExplicitRungeKutta, ProjectsOntoTheManifoldAtTheGridTimes) {
+  const std::vector<double> g = grid(0, 2, 0.05);
+  CvodesIntegrator integrator;
+  IntegratorSettings s;
+  s.explicit_runge_kutta = true;
+  s.steps_end_on_grid = true;
+  DriftingRotation system;
+  DenseTrajectory record;
+  const IntegrationOutcome out = integrator.integrate(system, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), g, s, &record);
+  ASSERT_TRUE(out.ok()) << out.message;
+  for (double t : g) EXPECT_NEAR(record(t).norm(), 1.0, 1e-14) << t;
+  // From r = 1 at each grid time, r = exp(0.3 tau) and each 50 ms turns the angle by
+  // 2 (exp(0.6 * 0.05) - 1) / 0.6 (unprojected: 2 (exp(1.2) - 1) / 0.6 = 7.7 rad in all).
+  const double angle = 40 * 2.0 * (std::exp(0.6 * 0.05) - 1.0) / 0.6;
+  EXPECT_NEAR(out.final_state[0], std::cos(angle), 1e-6);
+  EXPECT_NEAR(out.final_state[1], std::sin(angle), 1e-6);
 }
 
 TEST(CubicSplineTest, ReproducesCubicsWithTheirDerivatives) {

@@ -1,3 +1,4 @@
+#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <cvodes/cvodes_proj.h>
 #include <nvector/nvector_serial.h>
@@ -259,7 +260,254 @@ struct CvodesRun {
     if (mem) CVodeFree(&mem);
   }
 };
+
+/// Grid times strictly between t0 and t1 in the direction of integration, then t1.
+std::vector<double> stopTimes(const std::vector<double>& grid, double t0, double t1) {
+  const double direction = t1 >= t0 ? 1.0 : -1.0;
+  std::vector<double> stops;
+  for (double g : grid)
+    if ((g - t0) * direction > 1e-12 && (t1 - g) * direction > 1e-12) stops.push_back(g);
+  if (direction < 0) std::reverse(stops.begin(), stops.end());
+  stops.push_back(t1);
+  return stops;
+}
+
+/// Knots (t, y, y') in integration order, handed to a DenseTrajectory in increasing
+/// time without a copy (a backward run's are reversed in place).
+class KnotRecord {
+ public:
+  KnotRecord(int n, size_t expected) : n_(n) {
+    t_.reserve(expected);
+    y_.reserve(expected * n);
+    d_.reserve(expected * n);
+  }
+  void keep(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& d) {
+    t_.push_back(t);
+    y_.insert(y_.end(), y.data(), y.data() + n_);
+    d_.insert(d_.end(), d.data(), d.data() + n_);
+  }
+  void moveInto(DenseTrajectory& record, bool backward) {
+    if (backward) {
+      std::reverse(t_.begin(), t_.end());
+      reverseBlocks(y_, n_);
+      reverseBlocks(d_, n_);
+    }
+    record.assign(std::move(t_), std::move(y_), std::move(d_));
+  }
+
+ private:
+  int n_;
+  std::vector<double> t_, y_, d_;
+};
+
+/// The outcome before the first step: at t0 with y0 and zero quadratures.
+IntegrationOutcome initialOutcome(double t0, const Vector& y0, int quadratures) {
+  IntegrationOutcome out;
+  out.time_reached = t0;
+  out.final_state = y0;
+  out.quadrature = Vector::Zero(quadratures);
+  return out;
+}
+
+/// `out` failed: `what`, with the root cause (our callbacks' error, else SUNDIALS').
+IntegrationOutcome failed(IntegrationOutcome out, const Impl& impl, const std::string& what) {
+  out.status = IntegrationStatus::kFailed;
+  out.message = what + (impl.last_error.empty() ? (impl.solver_error.empty() ? "" : ": " + impl.solver_error)
+                                                 : ": " + impl.last_error);
+  return out;
+}
+
+IntegrationOutcome cancelled(IntegrationOutcome out) {
+  out.status = IntegrationStatus::kCancelled;
+  out.message = "cancelled";
+  return out;
+}
+
+/// Takes the settings' tolerances for the error weights; false if one is negative.
+bool useTolerances(Impl& impl, const IntegratorSettings& settings) {
+  if (!(settings.absolute_tolerance >= 0.0) || !(settings.relative_tolerance >= 0.0)) return false;
+  impl.relative_tolerance = settings.relative_tolerance;
+  impl.absolute_tolerance = settings.absolute_tolerance;
+  return true;
+}
+
+/// The step budget: max_steps from the settings, or per second of the interval plus the
+/// grid's stops.
+long stepBudget(const IntegratorSettings& settings, double t0, double t1, size_t grid_size) {
+  return settings.max_steps > 0 ? settings.max_steps
+                                : static_cast<long>(settings.max_steps_per_second * std::abs(t1 - t0)) +
+                                      static_cast<long>(grid_size) + 10;
+}
+
+/// Empty if `steps` taken by t are within the budget (prorated: see IntegratorSettings),
+/// else why not.
+std::string overBudget(long steps, long max_steps, double floor, double t0, double t1, double t) {
+  const double covered = floor >= 1.0 ? 1.0 : std::abs((t - t0) / (t1 - t0));
+  const double budget = max_steps * (floor + (1.0 - floor) * covered);
+  if (steps <= std::min(budget, static_cast<double>(max_steps))) return {};
+  return "more than " + std::to_string(static_cast<long>(budget)) + " steps by t = " + std::to_string(t) +
+         (covered < 1.0 ? " (budget in proportion to the interval covered)" : "");
+}
+
+// ---------------------------------------------------------------------------
+// ARKODE's explicit Runge-Kutta (Dormand-Prince 5(4)) for non-stiff systems whose
+// right-hand side changes law at the grid times: a one-step method restarts there at
+// no cost (no multistep history to rebuild), where CVODES' BDF history spans every
+// kink and drops its order and step after each one (the arm's sampled-input
+// projection: 13 BDF steps a 10 ms sample). The quadratures ride along as extra
+// components (error-controlled with the solution); the projection onto the manifold,
+// if any, is applied at every step end.
+struct ErkCallbackData {
+  Impl* impl;
+  int n, nq;
+  Vector y, ydot;
+};
+
+int erkRhs(realtype t, N_Vector y, N_Vector ydot, void* user) {
+  auto* d = static_cast<ErkCallbackData*>(user);
+  Impl& impl = *d->impl;
+  ++impl.rhs_evaluations;
+  const double* yd = N_VGetArrayPointer(y);
+  double* out = N_VGetArrayPointer(ydot);
+  d->y = Eigen::Map<const Vector>(yd, d->n);
+  if (!d->y.allFinite() || d->y.lpNorm<Eigen::Infinity>() > impl.blow_up_bound) {
+    impl.last_error = "the solution left the bounded region (blow-up) at t = " + std::to_string(t);
+    return -1;
+  }
+  try {
+    if (!impl.system->rhs(t, d->y, d->ydot) || !d->ydot.allFinite()) return 1;
+    Eigen::Map<Vector>(out, d->n) = d->ydot;
+    if (d->nq > 0) {
+      if (!impl.system->quadrature(t, d->y, impl.quad)) return 1;
+      Eigen::Map<Vector>(out + d->n, d->nq) = impl.quad;
+    }
+  } catch (const std::exception& e) {
+    impl.last_error = e.what();
+    return -1;
+  }
+  return 0;
+}
+
+int erkErrorWeights(N_Vector y, N_Vector ewt, void* user) {
+  return errorWeights(y, ewt, static_cast<ErkCallbackData*>(user)->impl);
+}
+
+void erkErrCallback(int, const char*, const char*, char* msg, void* user) {
+  static_cast<ErkCallbackData*>(user)->impl->solver_error = msg;
+}
+
+struct ErkRun {
+  void* mem = nullptr;
+  N_Vector y = nullptr, dky = nullptr;
+  ~ErkRun() {
+    if (y) N_VDestroy(y);
+    if (dky) N_VDestroy(dky);
+    if (mem) ERKStepFree(&mem);
+  }
+};
 }  // namespace
+
+IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double t0, double t1, const Vector& y0,
+                                                       const std::vector<double>& grid,
+                                                       const IntegratorSettings& settings, DenseTrajectory* record,
+                                                       const std::atomic<bool>* cancel) {
+  const int n = system.dimension(), nq = system.quadratureDimension();
+  const double direction = t1 >= t0 ? 1.0 : -1.0;
+  Impl& impl = *impl_;
+  ErkCallbackData callback{&impl, n, nq, Vector(n), Vector(n)};
+  const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;
+  const auto clock_start = debug ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
+  IntegrationOutcome out = initialOutcome(t0, y0, nq);
+  auto fail = [&](const std::string& what) { return failed(out, impl, what); };
+  if (record) *record = DenseTrajectory(n);
+
+  ErkRun run;
+  run.y = N_VNew_Serial(n + nq, impl.context);
+  run.dky = N_VNew_Serial(n + nq, impl.context);
+  useFastOperations(run.y);
+  useFastOperations(run.dky);
+  Eigen::Map<Vector> state(N_VGetArrayPointer(run.y), n + nq);
+  state.head(n) = y0;
+  state.tail(nq).setZero();
+  run.mem = ERKStepCreate(erkRhs, t0, run.y, impl.context);
+  if (!run.mem) return fail("ERKStepCreate failed");
+  ERKStepSetErrHandlerFn(run.mem, erkErrCallback, &callback);
+  ERKStepSetUserData(run.mem, &callback);
+  ERKStepSetTableNum(run.mem, ARKODE_DORMAND_PRINCE_7_4_5);
+  if (!useTolerances(impl, settings)) return fail("the integrator tolerances must not be negative");
+  ERKStepWFtolerances(run.mem, erkErrorWeights);
+  ERKStepSetMaxStep(run.mem, settings.max_step);
+  const long max_steps = stepBudget(settings, t0, t1, grid.size());
+  ERKStepSetMaxNumSteps(run.mem, max_steps);
+
+  const std::vector<double> stops = stopTimes(grid, t0, t1);
+  Vector y_now = y0, ydot(n), y_grid(n);
+  system.onStep(t0, y_now, true);
+  KnotRecord knots(n, record ? (settings.report_every_step ? 3 : 1) * (stops.size() + 1) : 0);
+  // A knot with the derivative of the step's interpolant at tk.
+  auto keep = [&](double tk, const Vector& yk) {
+    ERKStepGetDky(run.mem, tk, 1, run.dky);
+    knots.keep(tk, yk, Eigen::Map<const Vector>(N_VGetArrayPointer(run.dky), n));
+  };
+  if (record) {
+    if (!system.rhs(t0, y_now, ydot)) return fail("the right-hand side failed at the initial time");
+    knots.keep(t0, y_now, ydot);
+  }
+  size_t next = 0;
+  ERKStepSetStopTime(run.mem, settings.steps_end_on_grid ? stops[0] : t1);
+  const double eps = 1e-12 * std::max(1.0, std::abs(t1));
+  double t = t0;
+  while (true) {
+    if (cancel && cancel->load(std::memory_order_relaxed)) return cancelled(out);
+    const int flag = ERKStepEvolve(run.mem, t1, run.y, &t, ARK_ONE_STEP);
+    if (flag < 0) return fail("ARKODE (explicit Runge-Kutta) failed at t = " + std::to_string(t));
+    const std::string over = overBudget(++out.steps, max_steps, settings.prorated_budget_floor, t0, t1, t);
+    if (!over.empty()) return fail(over);
+    while (next + 1 < stops.size() && (t - stops[next]) * direction > eps) {  // grid times passed
+      const double tg = stops[next++];
+      ERKStepGetDky(run.mem, tg, 0, run.dky);
+      y_grid = Eigen::Map<const Vector>(N_VGetArrayPointer(run.dky), n);
+      if (system.hasProjection() && !system.project(tg, y_grid))
+        return fail("the interpolated solution cannot be projected at t = " + std::to_string(tg));
+      system.onStep(tg, y_grid, true);
+      if (record) keep(tg, y_grid);
+    }
+    y_now = state.head(n);
+    const bool on_grid = std::abs(t - stops[next]) <= eps;
+    if (on_grid) t = stops[next];
+    // Onto the manifold at the grid times (every step end if steps do not end there),
+    // restarting from the projected state: free for a one-step method but for the
+    // first stage's evaluation.
+    bool restart = false;
+    if (system.hasProjection() && (on_grid || !settings.steps_end_on_grid)) {
+      const Vector before = y_now;
+      if (!system.project(t, y_now)) return fail("the solution cannot be projected at t = " + std::to_string(t));
+      restart = (y_now - before).lpNorm<Eigen::Infinity>() > 0.0;
+    }
+    if (on_grid || settings.report_every_step) {
+      system.onStep(t, y_now, on_grid);
+      if (record) keep(t, y_now);
+    }
+    out.time_reached = t;
+    if (on_grid && ++next == stops.size()) break;
+    if ((on_grid && settings.steps_end_on_grid) || restart) {
+      realtype h_next = 0.0;
+      ERKStepGetCurrentStep(run.mem, &h_next);
+      state.head(n) = y_now;
+      ERKStepReset(run.mem, t, run.y);
+      ERKStepSetInitStep(run.mem, h_next);
+      ERKStepSetStopTime(run.mem, settings.steps_end_on_grid ? stops[next] : t1);  // a reset clears it
+    }
+  }
+  if (record) knots.moveInto(*record, direction < 0);
+  out.final_state = y_now;
+  out.quadrature = state.tail(nq);
+  out.rhs_evaluations = impl.rhs_evaluations;
+  if (debug)
+    std::fprintf(stderr, "integrate (explicit RK) n=%d [%g -> %g]: steps %ld rhs %ld  %.4f s\n", n, t0, t1, out.steps,
+                 impl.rhs_evaluations, std::chrono::duration<double>(std::chrono::steady_clock::now() - clock_start).count());
+  return out;
+}
 
 CvodesIntegrator::CvodesIntegrator() : impl_(new Impl) {
   if (SUNContext_Create(nullptr, &impl_->context) != 0) throw MorphError("SUNDIALS: cannot create a context");
@@ -281,19 +529,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   impl.last_error.clear();
   impl.solver_error.clear();
   impl.rhs_evaluations = 0;
+  if (settings.explicit_runge_kutta) return integrateExplicit(system, t0, t1, y0, grid, settings, record, cancel);
 
   const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;
   const auto clock_start = debug ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
-  IntegrationOutcome out;
-  out.time_reached = t0;
-  out.final_state = y0;
-  out.quadrature = Vector::Zero(nq);
-  auto fail = [&](const std::string& what) {
-    out.status = IntegrationStatus::kFailed;
-    out.message = what + (impl.last_error.empty() ? (impl.solver_error.empty() ? "" : ": " + impl.solver_error)
-                                                   : ": " + impl.last_error);
-    return out;
-  };
+  IntegrationOutcome out = initialOutcome(t0, y0, nq);
+  auto fail = [&](const std::string& what) { return failed(out, impl, what); };
   if (record) *record = DenseTrajectory(n);
 
   CvodesRun run;
@@ -307,16 +548,10 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetErrHandlerFn(run.mem, errCallback, &impl);
   if (CVodeInit(run.mem, rhsCallback, t0, run.y) != CV_SUCCESS) return fail("CVodeInit failed");
   CVodeSetUserData(run.mem, &impl);
-  if (!(settings.absolute_tolerance >= 0.0) || !(settings.relative_tolerance >= 0.0))
-    return fail("the integrator tolerances must not be negative");
-  impl.relative_tolerance = settings.relative_tolerance;
-  impl.absolute_tolerance = settings.absolute_tolerance;
+  if (!useTolerances(impl, settings)) return fail("the integrator tolerances must not be negative");
   CVodeWFtolerances(run.mem, errorWeights);
   CVodeSetMaxStep(run.mem, settings.max_step);
-  const long max_steps = settings.max_steps > 0
-                             ? settings.max_steps
-                             : static_cast<long>(settings.max_steps_per_second * std::abs(t1 - t0)) +
-                                   static_cast<long>(grid.size()) + 10;
+  const long max_steps = stepBudget(settings, t0, t1, grid.size());
   CVodeSetMaxNumSteps(run.mem, max_steps);
   if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
@@ -342,32 +577,14 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     CVodeSetQuadErrCon(run.mem, SUNTRUE);
   }
 
-  // Stop times strictly between t0 and t1 in the direction of integration, then t1.
-  std::vector<double> stops;
-  for (double g : grid)
-    if ((g - t0) * direction > 1e-12 && (t1 - g) * direction > 1e-12) stops.push_back(g);
-  if (direction < 0) std::reverse(stops.begin(), stops.end());
-  stops.push_back(t1);
-
+  const std::vector<double> stops = stopTimes(grid, t0, t1);
   Vector y_now = y0;
   system.onStep(t0, y_now, true);
-  // Knots in integration order (a backward run's are reversed in place at the end),
-  // then handed to the record without a copy.
-  std::vector<double> knot_t, knot_y, knot_d;
-  if (record) {  // the grid's knots, and as many again for step ends (no regrowth copies)
-    const size_t expected = (settings.report_every_step ? 2 : 1) * (stops.size() + 1);
-    knot_t.reserve(expected);
-    knot_y.reserve(expected * n);
-    knot_d.reserve(expected * n);
-  }
-  auto keep = [&](double tk, const Vector& yk, const Eigen::Ref<const Vector>& dk) {
-    knot_t.push_back(tk);
-    knot_y.insert(knot_y.end(), yk.data(), yk.data() + n);
-    knot_d.insert(knot_d.end(), dk.data(), dk.data() + n);
-  };
+  // The grid's knots, and as many again for step ends (no regrowth copies).
+  KnotRecord knots(n, record ? (settings.report_every_step ? 2 : 1) * (stops.size() + 1) : 0);
   if (record) {
     if (!system.rhs(t0, y_now, impl.ydot)) return fail("the right-hand side failed at the initial time");
-    keep(t0, y_now, impl.ydot);
+    knots.keep(t0, y_now, impl.ydot);
   }
   // Steps end on the grid times only if asked (inputs that change law there); otherwise
   // the grid values come from CVODES' interpolant, projected onto the manifold.
@@ -377,19 +594,12 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   Vector y_grid(n);
   double t = t0;
   while (true) {
-    if (cancel && cancel->load(std::memory_order_relaxed)) {
-      out.status = IntegrationStatus::kCancelled;
-      out.message = "cancelled";
-      return out;
-    }
+    if (cancel && cancel->load(std::memory_order_relaxed)) return cancelled(out);
     const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
     ++out.steps;
-    const double covered = settings.prorated_budget_floor >= 1.0 ? 1.0 : std::abs((t - t0) / (t1 - t0));
-    const double budget = max_steps * (settings.prorated_budget_floor + (1.0 - settings.prorated_budget_floor) * covered);
-    if (out.steps > std::min(budget, static_cast<double>(max_steps)))
-      return fail("more than " + std::to_string(static_cast<long>(budget)) + " steps by t = " + std::to_string(t) +
-                  (covered < 1.0 ? " (budget in proportion to the interval covered)" : ""));
+    const std::string over = overBudget(out.steps, max_steps, settings.prorated_budget_floor, t0, t1, t);
+    if (!over.empty()) return fail(over);
     // Grid times passed inside this step, from the interpolant.
     while (next + 1 < stops.size() && (t - stops[next]) * direction > eps) {
       const double tg = stops[next++];
@@ -400,7 +610,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       system.onStep(tg, y_grid, true);
       if (record) {
         CVodeGetDky(run.mem, tg, 1, run.dky);
-        keep(tg, y_grid, view(run.dky));
+        knots.keep(tg, y_grid, view(run.dky));
       }
     }
     y_now = view(run.y);
@@ -410,7 +620,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       system.onStep(t, y_now, on_grid);
       if (record) {
         CVodeGetDky(run.mem, t, 1, run.dky);
-        keep(t, y_now, view(run.dky));
+        knots.keep(t, y_now, view(run.dky));
       }
     }
     out.time_reached = t;
@@ -419,14 +629,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       if (settings.steps_end_on_grid) CVodeSetStopTime(run.mem, stops[next]);
     }
   }
-  if (record) {
-    if (direction < 0) {
-      std::reverse(knot_t.begin(), knot_t.end());
-      reverseBlocks(knot_y, n);
-      reverseBlocks(knot_d, n);
-    }
-    record->assign(std::move(knot_t), std::move(knot_y), std::move(knot_d));
-  }
+  if (record) knots.moveInto(*record, direction < 0);
   out.final_state = y_now;
   if (nq > 0) {
     double tq = 0.0;

@@ -43,6 +43,7 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"prorated_budget_floor", setter(s.prorated_budget_floor)},
             {"blow_up_bound", setter(s.blow_up_bound)},
             {"stiff", setter(s.stiff)},
+            {"explicit_runge_kutta", setter(s.explicit_runge_kutta)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},
             {"report_every_step", setter(s.report_every_step)}},
            where);

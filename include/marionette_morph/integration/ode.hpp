@@ -1,5 +1,6 @@
-// The ODE interface the optimizer sees, and its SUNDIALS (CVODES, BDF with a dense
-// direct linear solver) implementation. ROS-free.
+// The ODE interface the optimizer sees, and its SUNDIALS implementation: CVODES (BDF
+// with a dense direct linear solver, or Adams), or ARKODE's explicit Runge-Kutta for
+// non-stiff systems whose law changes at the grid times. ROS-free.
 #pragma once
 
 #include <atomic>
@@ -60,6 +61,11 @@ struct IntegratorSettings {
   /// most budget * (floor + (1 - floor) * |t - t0| / |t1 - t0|) steps. A solution that
   /// stiffens early (a Riccati on its way to a conjugate point) then fails early.
   double prorated_budget_floor = 1.0;
+  /// true (overrides `stiff`): ARKODE's explicit Runge-Kutta (Dormand-Prince 5(4)), for
+  /// non-stiff systems whose right-hand side changes law at the grid times
+  /// (`steps_end_on_grid`): a one-step method restarts there at no cost, where a BDF
+  /// history spans every change. The projection, if any, is applied at every step end.
+  bool explicit_runge_kutta = false;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };
@@ -78,6 +84,7 @@ struct IntegrationOutcome {
 /// (ascending list, may be empty) are reported to onStep and stored as knots.
 /// If `record` is given it receives (t, y, y') at every step, in increasing time.
 /// A set `cancel` flag stops the integration at the next step.
+/// (Despite the name, the method is the settings' choice: CVODES BDF or Adams, or ARKODE ERK.)
 class CvodesIntegrator {
  public:
   CvodesIntegrator();
@@ -93,6 +100,9 @@ class CvodesIntegrator {
   struct Impl;  // SUNDIALS state (defined in the source file)
 
  private:
+  IntegrationOutcome integrateExplicit(OdeSystem& system, double t0, double t1, const Vector& y0,
+                                       const std::vector<double>& grid, const IntegratorSettings& settings,
+                                       DenseTrajectory* record, const std::atomic<bool>* cancel);
   std::unique_ptr<Impl> impl_;
 };
 
