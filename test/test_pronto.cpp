@@ -454,10 +454,14 @@ TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIterati
   // direction already at hand), and the solve ends converged at the resolution. (The
   // puppet's 1.0-1.5 s window took this path at its own tolerance in one run and not in
   // another: its steepest |Dh.zeta| there is at its resolution too.)
+  // (With regulators kept after the last full steps the iterates differ slightly, and
+  // the final steepest Dh.zeta, +2.5e-7, ends the solve at the derivative's resolution
+  // instead: a new regulator every iteration keeps this path.)
   WavingMorph w;
   SolverOptions options = w.config.options;
   options.threads = 1;
   options.tolerance = 1e-8;
+  options.regulator_reuse_decrease = 0.0;
   const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
   ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
   int checks_not_met = 0;
@@ -473,6 +477,58 @@ TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIterati
   EXPECT_GE(checks_not_met, 1);
   EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
   EXPECT_LE(r.iterations, 15);
+}
+
+TEST_F(WavingResult, RegulatorsAreKeptOnlyAfterFullStepsThatLoweredTheCostByLittle) {
+  // SolverOptions::regulator_reuse_decrease: kept after a full step while the cost has
+  // fallen by less than that fraction since the regulator was built.
+  const auto& h = result_->history;
+  const double fraction = waving_->config.options.regulator_reuse_decrease;
+  int kept = 0;
+  double built_at_cost = h.front().cost;
+  ASSERT_FALSE(h.front().regulator_kept);
+  for (size_t k = 1; k < h.size(); ++k) {
+    if (!h[k].regulator_kept) {
+      built_at_cost = h[k].cost;
+      continue;
+    }
+    ++kept;
+    EXPECT_EQ(h[k - 1].step, 1.0) << "iteration " << k;
+    EXPECT_LT(built_at_cost - h[k].cost, fraction * h[k].cost) << "iteration " << k;
+  }
+  EXPECT_GE(kept, 2);  // the arm's last iterations move the iterate little
+  // A new regulator every iteration: the same iterations and the same optimum.
+  SolverOptions fresh = waving_->config.options;
+  fresh.regulator_reuse_decrease = 0.0;
+  const SolverResult r = ProntoSolver(waving_->problem, fresh).solve(waving_->initial);
+  ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+  for (const IterationReport& report : r.history) EXPECT_FALSE(report.regulator_kept);
+  EXPECT_EQ(r.iterations, result_->iterations);
+  EXPECT_NEAR(r.continuous_cost, result_->continuous_cost, waving_->config.options.tolerance * r.continuous_cost);
+  std::printf("%d of %zu iterations kept the regulator\n", kept, h.size());
+}
+
+TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
+  // Regulators kept after every full step (a huge reuse fraction) and only three trials
+  // a search: at iteration 15 no trial is accepted with the kept regulator (measured);
+  // the iteration is repeated with a new one, which says so, and the solve converges
+  // (without the repeat it ended in a failed search).
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.threads = 1;
+  options.regulator_reuse_decrease = 1e9;
+  options.max_line_search_trials = 3;
+  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+  int repeated = 0;
+  for (const IterationReport& h : r.history) {
+    if (h.note.find("no step was accepted with the kept regulator") == std::string::npos) continue;
+    ++repeated;
+    EXPECT_FALSE(h.regulator_kept);
+    EXPECT_GT(h.step, 0.0);
+  }
+  EXPECT_GE(repeated, 1);
+  EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
 }
 
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {

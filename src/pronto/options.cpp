@@ -62,6 +62,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"regulator_state_scale", setter(o.regulator_state_scale)},
             {"regulator_input_scale", setter(o.regulator_input_scale)},
             {"regulator_lead_time", setter(o.regulator_lead_time)},
+            {"regulator_reuse_decrease", setter(o.regulator_reuse_decrease)},
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
@@ -90,6 +91,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (o.threads < 1) throw MorphError(where + ".threads: must be >= 1");
   if (!(o.trial_tolerance_factor >= 0)) throw MorphError(where + ".trial_tolerance_factor: must be >= 0");
   if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
+  if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");
 }

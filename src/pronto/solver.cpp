@@ -70,6 +70,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   // regulator's weights are the same).
   std::optional<LocalModel> linearized;
   std::optional<FeedbackGain> regulated;
+  double regulator_cost = 0.0;  // of the iterate `regulated` was built about
+  std::string retry_note;       // for an iteration repeated with a new regulator
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
     result.message = message;
@@ -196,8 +198,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         }
       });
     }
-    FeedbackGain& regulator = regulated.emplace();
-    LqOutcome lq = solveRegulator(local, options_, integrator, regulator, cancel);
+    const bool reuse_regulator = regulated.has_value();
+    report.regulator_kept = reuse_regulator;
+    if (!retry_note.empty()) report.note += (report.note.empty() ? "" : "; ") + retry_note;
+    retry_note.clear();
+    FeedbackGain& regulator = reuse_regulator ? *regulated : regulated.emplace();
+    LqOutcome lq;
+    lq.ok = true;
+    if (!reuse_regulator) lq = solveRegulator(local, options_, integrator, regulator, cancel);
     if (side.joinable()) side.join();
     if (side_failure) std::rethrow_exception(side_failure);
     if (!lq.ok) {
@@ -394,6 +402,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
       trial += paired ? 2 : 1;
     }
+    if (!accepted && reuse_regulator) {
+      // Not judged with a kept regulator: the iteration again, with a new one.
+      regulated.reset();
+      retry_note = "no step was accepted with the kept regulator: again with a new one";
+      --iteration;
+      continue;
+    }
     if (!accepted && resolution > noise_limit) {
       char text[400];
       std::snprintf(text, sizeof text,
@@ -426,8 +441,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.step = gamma;
     report.line_search_s = lap();
     emit();
-    linearized.reset();  // they refer to the iterate being replaced
-    regulated.reset();
+    linearized.reset();  // it refers to the iterate being replaced
+    // Full Newton steps that lowered the cost by little since the regulator was built
+    // moved the iterate little: it still holds the next one
+    // (SolverOptions::regulator_reuse_decrease).
+    if (!reuse_regulator) regulator_cost = result.cost;
+    const bool keep_regulator = gamma == 1.0 &&
+                                regulator_cost - current.cost < options_.regulator_reuse_decrease * std::abs(current.cost);
+    if (!keep_regulator) regulated.reset();
     result.trajectory = std::move(current.trajectory);
     result.cost = current.cost;
     result.iterations = iteration + 1;

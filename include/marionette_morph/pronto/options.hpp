@@ -35,6 +35,18 @@ struct SolverOptions {
   double regulator_state_scale = 1.0;
   /// (A soft regulator: a stiff closed loop costs integrator steps everywhere.)
   double regulator_input_scale = 10.0;
+  /// The regulator (the projection operator's gain) is kept for the next iteration after
+  /// a full step (gamma = 1) while the steps since it was built have lowered the cost by
+  /// less than this fraction: the iterate then moved little, and any gain that
+  /// stabilizes it defines a valid projection (the iterate is its fixed point). The arm:
+  /// 3 of 12 regulator solves saved, -2.8 % of its instructions, the same iterations;
+  /// the puppet's 1.0-1.5 s window 8 -> 7 iterations. A kept gain that no longer suits
+  /// slows progress without failing: kept after any step, the 10 s puppet's phase of
+  /// small steps lost ground (1454.9 against 1442.1 at the iteration limit; with the
+  /// full-step rule 1443.0), and kept for good the arm took 50 iterations. A line search
+  /// that accepts no step with a kept regulator is repeated with a new one.
+  /// 0: a new regulator every iteration.
+  double regulator_reuse_decrease = 0.05;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
   /// Regulator of the final sampled-input projection (results have inputs linear

@@ -42,6 +42,8 @@ struct IterationReport {
   double trial_tolerance = 0.0;
   double elapsed_s = 0.0;  ///< since solve() started
   std::string note;        ///< why Newton fell back, if it did
+  /// The regulator was the previous iteration's (SolverOptions::regulator_reuse_decrease).
+  bool regulator_kept = false;
   // Wall time of this iteration's parts (s).
   double linearization_s = 0.0;  ///< the linearization table along the iterate
   double regulator_s = 0.0;    ///< regulator Riccati (and, beside it, a steepest direction)
