@@ -56,6 +56,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"tolerance", setter(o.tolerance)},
             {"steepest_iterations", setter(o.steepest_iterations)},
             {"steepest_metric", setter(o.steepest_metric)},
+            {"newton_start_descent", setter(o.newton_start_descent)},
             {"armijo_alpha", setter(o.armijo_alpha)},
             {"armijo_beta", setter(o.armijo_beta)},
             {"max_line_search_trials", setter(o.max_line_search_trials)},
@@ -91,6 +92,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (o.threads < 1) throw MorphError(where + ".threads: must be >= 1");
   if (!(o.trial_tolerance_factor >= 0)) throw MorphError(where + ".trial_tolerance_factor: must be >= 0");
   if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
+  if (!(o.newton_start_descent > 0)) throw MorphError(where + ".newton_start_descent: must be > 0");
   if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");

@@ -168,7 +168,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
           before.descent != 0.0)
         predicted_descent = std::abs(last.descent) / (before.descent * before.descent) * last.descent * last.descent;
     }
-    const bool newton_allowed = iteration >= options_.steepest_iterations && newton_ready && newton_due;
+    // Near enough the optimum that the Newton model can be positive definite: the last
+    // |Dh.zeta| (a steepest one: twice the decrease its model promised) a small part of h.
+    const bool newton_near = !result.history.empty() &&
+                             std::abs(result.history.back().descent) < options_.newton_start_descent * std::abs(result.cost);
+    const bool newton_allowed = iteration >= options_.steepest_iterations && newton_ready && newton_due && newton_near;
     const bool check_by_steepest = newton_allowed && predicted_descent >= 0.0 &&
                                    predicted_descent <= 0.1 * options_.tolerance * std::abs(result.cost);
     bool try_newton = newton_allowed && !check_by_steepest;

@@ -17,6 +17,13 @@ struct SolverOptions {
   /// Iterations (from 0) that use steepest descent before Newton is tried. After
   /// them Newton is tried once the previous iteration took a full step or was Newton.
   int steepest_iterations = 2;
+  /// ... and once the last iteration's |Dh.zeta| is below this fraction of the cost
+  /// (the steepest model then promises a decrease below 5 %): farther out the Newton
+  /// model is seldom positive definite, and a failed attempt costs the costate, the
+  /// Newton terms and most of a Riccati pass (the arm at |Dh.zeta| = 1.2 h: 23 ms, 7 % of
+  /// the morph; its first Newton success came at 0.06 h; the puppet's windows failed at
+  /// 0.14 h and 0.78 h). 0.2 gave the arm the same path, 0.05 one iteration more.
+  double newton_start_descent = 0.1;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
   std::string steepest_metric = "cost";
