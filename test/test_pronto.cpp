@@ -569,7 +569,9 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
     EXPECT_FALSE(h.regulator_kept);
   }
   EXPECT_GE(repeated, 1);
-  if (r.status == SolverStatus::kLineSearchFailed) EXPECT_FALSE(r.history.back().regulator_kept);
+  if (r.status == SolverStatus::kLineSearchFailed) {
+    EXPECT_FALSE(r.history.back().regulator_kept);
+  }
   EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
 }
 

@@ -356,7 +356,7 @@ std::string overBudget(long steps, long max_steps, double floor, double t0, doub
 // kink and drops its order and step after each one (the arm's sampled-input
 // projection: 13 BDF steps a 10 ms sample). The quadratures ride along as extra
 // components (error-controlled with the solution); the projection onto the manifold,
-// if any, is applied at every step end.
+// if any, is applied at the grid times (see IntegratorSettings::explicit_runge_kutta).
 struct ErkCallbackData {
   Impl* impl;
   int n, nq;

@@ -64,7 +64,8 @@ struct IntegratorSettings {
   /// true (overrides `stiff`): ARKODE's explicit Runge-Kutta (Dormand-Prince 5(4)), for
   /// non-stiff systems whose right-hand side changes law at the grid times
   /// (`steps_end_on_grid`): a one-step method restarts there at no cost, where a BDF
-  /// history spans every change. The projection, if any, is applied at every step end.
+  /// history spans every change. The projection, if any, is applied at the grid times
+  /// (with steps ending there; else at every step end), the integration restarting from it.
   bool explicit_runge_kutta = false;
 };
 
