@@ -173,6 +173,24 @@ TEST_F(WavingResult, ReintegratingBetweenSamplesLandsOnTheNextSample) {
   std::printf("worst re-integration error over one sample: %.3e\n", worst);
 }
 
+TEST_F(WavingResult, AResamplingThatFailsWithExplicitStepsSaysHowToSwitchToBdf) {
+  // The result's resampling runs explicit Runge-Kutta steps; one that cannot finish (here
+  // a budget of 50 steps, as a stiff model would exhaust it) names the option for BDF.
+  SolverOptions options = waving_->config.options;
+  options.output_integration.max_steps = 50;
+  CvodesIntegrator integrator;
+  LocalModel local(waving_->problem, result_->trajectory, 1, options.linearization_spacing);
+  FeedbackGain gain;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, gain, nullptr).ok);
+  const ProjectionOutcome out = projectOntoSampledInputs(waving_->problem, result_->trajectory, gain, options, integrator);
+  ASSERT_FALSE(out.ok);
+  EXPECT_NE(out.message.find("more than 50 steps"), std::string::npos) << out.message;
+  EXPECT_NE(out.message.find("explicit_runge_kutta: false"), std::string::npos) << out.message;
+  options.output_integration.explicit_runge_kutta = false;
+  options.output_integration.max_steps = 0;
+  EXPECT_TRUE(projectOntoSampledInputs(waving_->problem, result_->trajectory, gain, options, integrator).ok);
+}
+
 TEST_F(WavingResult, JointsTrackTheSourceWhereTheStringCanAct) {
   // RMS errors of shoulder and elbow against the source (rad).
   EXPECT_LT(samples_->rms_position_error[0], 0.2);

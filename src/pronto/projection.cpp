@@ -151,6 +151,9 @@ ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const Tr
   out.cancelled = run.status == IntegrationStatus::kCancelled;
   if (!out.ok) {
     out.message = "sampled-input projection: " + run.message;
+    if (settings.explicit_runge_kutta && !out.cancelled)
+      out.message += " (with explicit Runge-Kutta steps: for a stiff model, set the optimizer option "
+                     "output_integration: {explicit_runge_kutta: false})";
     return out;
   }
   out.trajectory.u = std::move(system.u_out);
