@@ -5,6 +5,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <functional>
 #include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
@@ -440,6 +441,14 @@ TEST(Solver, ATolerancePastTheCostsResolutionEndsConvergedAtTheResolution) {
   }
 }
 
+/// The waving morph on one thread with the package's options changed by `adjust`.
+SolverResult solveOnOneThread(const WavingMorph& w, const std::function<void(SolverOptions&)>& adjust) {
+  SolverOptions options = w.config.options;
+  options.threads = 1;
+  adjust(options);
+  return ProntoSolver(w.problem, options).solve(w.initial);
+}
+
 TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) {
   // A regulator without its lead time and at the cost's own input weight: at iteration
   // 1 (measured) its gain's closed loop diverges from the iterate, so re-projecting the
@@ -447,12 +456,11 @@ TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) 
   // integration noise: the solve must not claim convergence (it did, and then reported
   // the drifted resampling, cost 10454), and it must return the best iterate.
   WavingMorph w;
-  SolverOptions options = w.config.options;
-  options.threads = 1;
-  options.regulator_lead_time = 0.0;
-  options.regulator_input_scale = 1.0;
-  options.output_regulator_input_scale = 1.0;
-  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
+    options.regulator_lead_time = 0.0;
+    options.regulator_input_scale = 1.0;
+    options.output_regulator_input_scale = 1.0;
+  });
   const double initial_cost = r.history.front().cost;
   if (r.status == SolverStatus::kConverged) {
     // Only if these settings one day converge for real: at the waving optimum.
@@ -478,11 +486,10 @@ TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIterati
   // the final steepest Dh.zeta, +2.5e-7, ends the solve at the derivative's resolution
   // instead: a new regulator every iteration keeps this path.)
   WavingMorph w;
-  SolverOptions options = w.config.options;
-  options.threads = 1;
-  options.tolerance = 1e-8;
-  options.regulator_reuse_decrease = 0.0;
-  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
+    options.tolerance = 1e-8;
+    options.regulator_reuse_decrease = 0.0;
+  });
   ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
   int checks_not_met = 0;
   for (const IterationReport& h : r.history) {
@@ -574,11 +581,10 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
   // says so; its search may then fail on its own (three trials at the cost's
   // resolution), but a solve never ends on a search judged with a kept regulator.
   WavingMorph w;
-  SolverOptions options = w.config.options;
-  options.threads = 1;
-  options.regulator_reuse_decrease = 1e9;
-  options.max_line_search_trials = 3;
-  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
+    options.regulator_reuse_decrease = 1e9;
+    options.max_line_search_trials = 3;
+  });
   ASSERT_FALSE(r.history.empty());
   int repeated = 0;
   for (const IterationReport& h : r.history) {

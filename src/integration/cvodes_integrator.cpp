@@ -129,36 +129,45 @@ void useFastOperations(SUNMatrix m) {
   };
 }
 
-int rhsCallback(realtype t, N_Vector y, N_Vector ydot, void* user) {
-  auto* impl = static_cast<Impl*>(user);
-  ++impl->rhs_evaluations;
-  impl->y = view(y);
-  if (!impl->y.allFinite() || impl->y.lpNorm<Eigen::Infinity>() > impl->blow_up_bound) {
-    impl->last_error = "the solution left the bounded region (blow-up) at t = " + std::to_string(t);
+/// The system's right-hand side at (t, y[0..n)) into ydot (n = impl.y's size), with the
+/// blow-up check: 0, 1 (recoverable: a smaller step may do) or -1 (the reason kept).
+int evaluateRhs(Impl& impl, realtype t, const double* y, double* ydot) {
+  ++impl.rhs_evaluations;
+  impl.y = Eigen::Map<const Vector>(y, impl.y.size());
+  if (!impl.y.allFinite() || impl.y.lpNorm<Eigen::Infinity>() > impl.blow_up_bound) {
+    impl.last_error = "the solution left the bounded region (blow-up) at t = " + std::to_string(t);
     return -1;
   }
   try {
-    if (!impl->system->rhs(t, impl->y, impl->ydot)) return 1;
+    if (!impl.system->rhs(t, impl.y, impl.ydot)) return 1;
   } catch (const std::exception& e) {
-    impl->last_error = e.what();
+    impl.last_error = e.what();
     return -1;
   }
-  if (!impl->ydot.allFinite()) return 1;
-  view(ydot) = impl->ydot;
+  if (!impl.ydot.allFinite()) return 1;
+  Eigen::Map<Vector>(ydot, impl.ydot.size()) = impl.ydot;
   return 0;
 }
 
-int quadCallback(realtype t, N_Vector y, N_Vector qdot, void* user) {
-  auto* impl = static_cast<Impl*>(user);
-  impl->y = view(y);
+/// The quadratures' integrands at (t, y[0..n)) into qdot (nq = impl.quad's size).
+int evaluateQuadrature(Impl& impl, realtype t, const double* y, double* qdot) {
+  impl.y = Eigen::Map<const Vector>(y, impl.y.size());
   try {
-    if (!impl->system->quadrature(t, impl->y, impl->quad)) return 1;
+    if (!impl.system->quadrature(t, impl.y, impl.quad)) return 1;
   } catch (const std::exception& e) {
-    impl->last_error = e.what();
+    impl.last_error = e.what();
     return -1;
   }
-  view(qdot) = impl->quad;
+  Eigen::Map<Vector>(qdot, impl.quad.size()) = impl.quad;
   return 0;
+}
+
+int rhsCallback(realtype t, N_Vector y, N_Vector ydot, void* user) {
+  return evaluateRhs(*static_cast<Impl*>(user), t, NV_DATA_S(y), NV_DATA_S(ydot));
+}
+
+int quadCallback(realtype t, N_Vector y, N_Vector qdot, void* user) {
+  return evaluateQuadrature(*static_cast<Impl*>(user), t, NV_DATA_S(y), NV_DATA_S(qdot));
 }
 
 int jacCallback(realtype t, N_Vector y, N_Vector, SUNMatrix jac, void* user, N_Vector, N_Vector, N_Vector) {
@@ -357,43 +366,12 @@ std::string overBudget(long steps, long max_steps, double floor, double t0, doub
 // projection: 13 BDF steps a 10 ms sample). The quadratures ride along as extra
 // components (error-controlled with the solution); the projection onto the manifold,
 // if any, is applied at the grid times (see IntegratorSettings::explicit_runge_kutta).
-struct ErkCallbackData {
-  Impl* impl;
-  int n, nq;
-  Vector y, ydot;
-};
-
+/// The state is (y, quadratures): the integrands are the quadratures' derivatives.
 int erkRhs(realtype t, N_Vector y, N_Vector ydot, void* user) {
-  auto* d = static_cast<ErkCallbackData*>(user);
-  Impl& impl = *d->impl;
-  ++impl.rhs_evaluations;
-  const double* yd = N_VGetArrayPointer(y);
-  double* out = N_VGetArrayPointer(ydot);
-  d->y = Eigen::Map<const Vector>(yd, d->n);
-  if (!d->y.allFinite() || d->y.lpNorm<Eigen::Infinity>() > impl.blow_up_bound) {
-    impl.last_error = "the solution left the bounded region (blow-up) at t = " + std::to_string(t);
-    return -1;
-  }
-  try {
-    if (!impl.system->rhs(t, d->y, d->ydot) || !d->ydot.allFinite()) return 1;
-    Eigen::Map<Vector>(out, d->n) = d->ydot;
-    if (d->nq > 0) {
-      if (!impl.system->quadrature(t, d->y, impl.quad)) return 1;
-      Eigen::Map<Vector>(out + d->n, d->nq) = impl.quad;
-    }
-  } catch (const std::exception& e) {
-    impl.last_error = e.what();
-    return -1;
-  }
-  return 0;
-}
-
-int erkErrorWeights(N_Vector y, N_Vector ewt, void* user) {
-  return errorWeights(y, ewt, static_cast<ErkCallbackData*>(user)->impl);
-}
-
-void erkErrCallback(int, const char*, const char*, char* msg, void* user) {
-  static_cast<ErkCallbackData*>(user)->impl->solver_error = msg;
+  Impl& impl = *static_cast<Impl*>(user);
+  const int flag = evaluateRhs(impl, t, NV_DATA_S(y), NV_DATA_S(ydot));
+  if (flag != 0 || impl.quad.size() == 0) return flag;
+  return evaluateQuadrature(impl, t, NV_DATA_S(y), NV_DATA_S(ydot) + impl.y.size());
 }
 
 struct ErkRun {
@@ -414,7 +392,6 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
   const int n = system.dimension(), nq = system.quadratureDimension();
   const double direction = t1 >= t0 ? 1.0 : -1.0;
   Impl& impl = *impl_;
-  ErkCallbackData callback{&impl, n, nq, Vector(n), Vector(n)};
   const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;
   const auto clock_start = debug ? std::chrono::steady_clock::now() : std::chrono::steady_clock::time_point();
   IntegrationOutcome out = initialOutcome(t0, y0, nq);
@@ -431,11 +408,11 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
   state.tail(nq).setZero();
   run.mem = ERKStepCreate(erkRhs, t0, run.y, impl.context);
   if (!run.mem) return fail("ERKStepCreate failed");
-  ERKStepSetErrHandlerFn(run.mem, erkErrCallback, &callback);
-  ERKStepSetUserData(run.mem, &callback);
+  ERKStepSetErrHandlerFn(run.mem, errCallback, &impl);
+  ERKStepSetUserData(run.mem, &impl);
   ERKStepSetTableNum(run.mem, ARKODE_DORMAND_PRINCE_7_4_5);
   if (!useTolerances(impl, settings)) return fail("the integrator tolerances must not be negative");
-  ERKStepWFtolerances(run.mem, erkErrorWeights);
+  ERKStepWFtolerances(run.mem, errorWeights);  // over (y, quadratures)
   ERKStepSetMaxStep(run.mem, settings.max_step);
   const long max_steps = stepBudget(settings, t0, t1, grid.size());
   ERKStepSetMaxNumSteps(run.mem, max_steps);

@@ -35,6 +35,12 @@ ProntoSolver::ProntoSolver(const MorphProblem& problem, SolverOptions options)
 }
 
 namespace {
+/// Adds a remark to an iteration's note ("; " between remarks).
+void appendNote(IterationReport& report, const std::string& text) {
+  if (text.empty()) return;
+  report.note += (report.note.empty() ? "" : "; ") + text;
+}
+
 /// What a line-search trial on another thread reads, copied (evaluation caches are per
 /// object): the problem (its desired trajectory too), the iterate, the direction, the gain.
 struct TrialCopies {
@@ -65,8 +71,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   auto within_tolerance = [&](double descent) {
     return std::abs(descent) <= options_.tolerance * std::max(result.cost, 1e-300);
   };
-  // The linearization and the regulator about result.trajectory (reset when the iterate
-  // moves): the final resampling reuses the last iteration's (the regulator if the output
+  // The linearization about result.trajectory (reset when the iterate moves) and the
+  // regulator in use (built about it, or kept from an earlier iterate: any stabilizing
+  // gain serves): the final resampling reuses them (the regulator if the output
   // regulator's weights are the same).
   std::optional<LocalModel> linearized;
   std::optional<FeedbackGain> regulated;
@@ -146,7 +153,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       phase_start = now;
       return s;
     };
-    LocalModel& local = linearized.emplace(problem_, result.trajectory, options_.threads, options_.linearization_spacing);
+    // (Kept only when the iteration is repeated with a new regulator: the same iterate.)
+    LocalModel& local = linearized ? *linearized
+                                   : linearized.emplace(problem_, result.trajectory, options_.threads,
+                                                        options_.linearization_spacing);
     report.linearization_s = lap();
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
@@ -204,7 +214,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     }
     const bool reuse_regulator = regulated.has_value();
     report.regulator_kept = reuse_regulator;
-    if (!retry_note.empty()) report.note += (report.note.empty() ? "" : "; ") + retry_note;
+    appendNote(report, retry_note);
     retry_note.clear();
     FeedbackGain& regulator = reuse_regulator ? *regulated : regulated.emplace();
     LqOutcome lq;
@@ -251,8 +261,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         have_direction = true;
         report.method = DescentMethod::kNewton;
       } else {
-        report.note += std::string(report.note.empty() ? "" : "; ") +
-                       (lq.ok ? "Newton direction was not a descent direction" : lq.message);
+        appendNote(report, lq.ok ? "Newton direction was not a descent direction" : lq.message);
         // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
         // |Dh.zeta| is below 0.3 of what it was (the Newton model is not positive
         // definite this far out).
@@ -421,7 +430,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                     "steps deviate from the local model by %.3g): its feedback does not stabilize the iterate "
                     "(see the regulator options)",
                     base_cost, result.cost, trial_deviation);
-      report.note += std::string(report.note.empty() ? "" : "; ") + text;
+      appendNote(report, text);
       emit();
       return finish(SolverStatus::kLineSearchFailed, text);
     }
@@ -431,7 +440,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                     "converged to the cost's resolution: |Dh.zeta| = %.3g promises less than the cost's evaluation "
                     "noise %.3g (tolerance * cost = %.3g)",
                     std::abs(direction.descent), resolution, options_.tolerance * result.cost);
-      report.note += std::string(report.note.empty() ? "" : "; ") + text;
+      appendNote(report, text);
       emit();
       return finish(SolverStatus::kConverged, text);
     }
@@ -446,8 +455,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.line_search_s = lap();
     emit();
     linearized.reset();  // it refers to the iterate being replaced
-    // Full Newton steps that lowered the cost by little since the regulator was built
-    // moved the iterate little: it still holds the next one
+    // Full steps that lowered the cost by little since the regulator was built moved
+    // the iterate little: it still holds the next one
     // (SolverOptions::regulator_reuse_decrease).
     if (!reuse_regulator) regulator_cost = result.cost;
     const bool keep_regulator = gamma == 1.0 &&

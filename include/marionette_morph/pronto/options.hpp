@@ -21,8 +21,8 @@ struct SolverOptions {
   /// (the steepest model then promises a decrease below 5 %): farther out the Newton
   /// model is seldom positive definite, and a failed attempt costs the costate, the
   /// Newton terms and most of a Riccati pass (the arm at |Dh.zeta| = 1.2 h: 23 ms, 7 % of
-  /// the morph; its first Newton success came at 0.06 h; the puppet's windows failed at
-  /// 0.14 h and 0.78 h). 0.2 gave the arm the same path, 0.05 one iteration more.
+  /// the morph; its first Newton success came at 0.06 h; the puppet's windows' first
+  /// attempts, which failed, came at 0.18 h and 0.88 h). 0.2 gave the arm the same path, 0.05 one iteration more.
   double newton_start_descent = 0.1;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
@@ -46,7 +46,7 @@ struct SolverOptions {
   /// a full step (gamma = 1) while the steps since it was built have lowered the cost by
   /// less than this fraction: the iterate then moved little, and any gain that
   /// stabilizes it defines a valid projection (the iterate is its fixed point). The arm:
-  /// 3 of 12 regulator solves saved, -2.8 % of its instructions, the same iterations;
+  /// 3 of its 13 iterations keep one, -2.8 % of its instructions, the same iterations;
   /// the puppet's 1.0-1.5 s window 8 -> 7 iterations. A kept gain that no longer suits
   /// slows progress without failing: kept after any step, the 10 s puppet's phase of
   /// small steps lost ground (1454.9 against 1442.1 at the iteration limit; with the
