@@ -524,16 +524,60 @@ TEST_F(WavingResult, NewtonIsTriedOnlyNearTheOptimumAndNeverFailsHere) {
   EXPECT_GE(newton, 3);
 }
 
+TEST_F(WavingResult, LinearizationsAreCoarseOnlyFarFromTheOptimum) {
+  // SolverOptions::far_linearization_spacing: while the last |Dh.zeta| is at least
+  // newton_start_descent h (steepest descent only), the linearization's knots are that
+  // far apart; every Newton direction and the convergence check use the fine ones.
+  const SolverOptions& o = waving_->config.options;
+  const double far = std::max(o.linearization_spacing, o.far_linearization_spacing);
+  ASSERT_GT(far, o.linearization_spacing);  // else this test says nothing
+  const auto& h = result_->history;
+  int coarse = 0;
+  for (size_t k = 0; k < h.size(); ++k) {
+    const bool far_out = k == 0 || std::abs(h[k - 1].descent) >= o.newton_start_descent * h[k].cost;
+    EXPECT_DOUBLE_EQ(h[k].linearization_spacing, far_out ? far : o.linearization_spacing) << "iteration " << k;
+    if (h[k].method == DescentMethod::kNewton) {
+      EXPECT_DOUBLE_EQ(h[k].linearization_spacing, o.linearization_spacing) << "iteration " << k;
+    }
+    coarse += h[k].linearization_spacing == far;
+  }
+  EXPECT_GE(coarse, 5);
+  EXPECT_DOUBLE_EQ(h.back().linearization_spacing, o.linearization_spacing);  // the convergence test
+}
+
+TEST(Solver, FarIterationEconomiesReachTheSameOptimum) {
+  // Far from the optimum the linearization is coarser and the steepest LQ solves looser:
+  // their directions are a little off, the path differs, the optimum must not (both
+  // measured at 12 iterations, costs 39.68621 and 39.68621).
+  WavingMorph w;
+  const SolverResult fine = solveOnOneThread(w, [](SolverOptions& options) {
+    options.far_linearization_spacing = options.linearization_spacing;
+    options.far_riccati_tolerance_scale = 1.0;
+  });
+  const SolverResult coarse = solveOnOneThread(w, [](SolverOptions&) {});
+  ASSERT_EQ(fine.status, SolverStatus::kConverged) << fine.message;
+  ASSERT_EQ(coarse.status, SolverStatus::kConverged) << coarse.message;
+  for (const IterationReport& r : fine.history)
+    EXPECT_DOUBLE_EQ(r.linearization_spacing, w.config.options.linearization_spacing);
+  EXPECT_NEAR(coarse.continuous_cost, fine.continuous_cost, 1e-6 * fine.continuous_cost);
+  EXPECT_LE(coarse.iterations, 15);
+}
+
 TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   SolverOptions o;
   applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, "
+                          "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
                           "output_integration: {explicit_runge_kutta: false}}"),
                o, "test.yaml");
+  EXPECT_DOUBLE_EQ(o.far_linearization_spacing, 0.03);
+  EXPECT_DOUBLE_EQ(o.far_riccati_tolerance_scale, 3.0);
   EXPECT_DOUBLE_EQ(o.newton_start_descent, 0.2);
   EXPECT_DOUBLE_EQ(o.regulator_reuse_decrease, 0.0);
   EXPECT_FALSE(o.output_integration.explicit_runge_kutta);
   EXPECT_TRUE(SolverOptions().output_integration.explicit_runge_kutta);  // the default
-  for (const char* bad : {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}"}) {
+  for (const char* bad :
+       {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
+        "{far_riccati_tolerance_scale: 0.5}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");
@@ -580,10 +624,14 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
   // with the kept regulator (measured). The iteration is repeated with a new one and
   // says so; its search may then fail on its own (three trials at the cost's
   // resolution), but a solve never ends on a search judged with a kept regulator.
+  // (Measured with every iteration's linearization and LQ solves as near the optimum:
+  // the scenario's path.)
   WavingMorph w;
   const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
     options.regulator_reuse_decrease = 1e9;
     options.max_line_search_trials = 3;
+    options.far_linearization_spacing = options.linearization_spacing;
+    options.far_riccati_tolerance_scale = 1.0;
   });
   ASSERT_FALSE(r.history.empty());
   int repeated = 0;

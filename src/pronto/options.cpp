@@ -71,6 +71,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"newton_riccati_budget_floor", setter(o.newton_riccati_budget_floor)},
             {"newton_table_spacing", setter(o.newton_table_spacing)},
             {"linearization_spacing", setter(o.linearization_spacing)},
+            {"far_linearization_spacing", setter(o.far_linearization_spacing)},
+            {"far_riccati_tolerance_scale", setter(o.far_riccati_tolerance_scale)},
             {"trial_tolerance_factor", setter(o.trial_tolerance_factor)},
             {"loosest_trial_tolerance", setter(o.loosest_trial_tolerance)},
             {"threads", setter(o.threads)},
@@ -86,6 +88,9 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.armijo_beta > 0 && o.armijo_beta < 1)) throw MorphError(where + ".armijo_beta: must be in (0, 1)");
   if (!(o.armijo_alpha > 0 && o.armijo_alpha < 0.5)) throw MorphError(where + ".armijo_alpha: must be in (0, 0.5)");
   if (!(o.linearization_spacing > 0)) throw MorphError(where + ".linearization_spacing: must be > 0");
+  if (!(o.far_linearization_spacing > 0)) throw MorphError(where + ".far_linearization_spacing: must be > 0");
+  if (!(o.far_riccati_tolerance_scale >= 1))
+    throw MorphError(where + ".far_riccati_tolerance_scale: must be >= 1");
   if (!(o.newton_table_spacing > 0)) throw MorphError(where + ".newton_table_spacing: must be > 0");
   if (!(o.newton_riccati_budget_floor > 0 && o.newton_riccati_budget_floor <= 1))
     throw MorphError(where + ".newton_riccati_budget_floor: must be in (0, 1]");

@@ -76,6 +76,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   // gain serves): the final resampling reuses them (the regulator if the output
   // regulator's weights are the same).
   std::optional<LocalModel> linearized;
+  double linearized_spacing = 0.0;  // its knot spacing
   std::optional<FeedbackGain> regulated;
   double regulator_cost = 0.0;  // of the iterate `regulated` was built about
   std::string retry_note;       // for an iteration repeated with a new regulator
@@ -130,6 +131,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   result.trajectory = current.trajectory;
   result.cost = current.cost;
 
+  // Far from the optimum the steepest direction's LQ solves step up to the far knot
+  // spacing (their coefficients are cubic between those knots) at a looser tolerance.
+  SolverOptions far_options = options_;
+  far_options.riccati_integration.relative_tolerance *= options_.far_riccati_tolerance_scale;
+  far_options.riccati_integration.max_step =
+      std::max(options_.riccati_integration.max_step, options_.far_linearization_spacing);
   int newton_not_before = 0, newton_wait = 1;
   long steepest_riccati_steps = 0;  // of the last steepest-descent Riccati (Newton's budget)
   double newton_retry_below = std::numeric_limits<double>::infinity();
@@ -153,11 +160,6 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       phase_start = now;
       return s;
     };
-    // (Kept only when the iteration is repeated with a new regulator: the same iterate.)
-    LocalModel& local = linearized ? *linearized
-                                   : linearized.emplace(problem_, result.trajectory, options_.threads,
-                                                        options_.linearization_spacing);
-    report.linearization_s = lap();
     const bool newton_ready = !result.history.empty() && (result.history.back().step == 1.0 ||
                                                           result.history.back().method == DescentMethod::kNewton);
     // After a failed attempt: wait, and try again only once Dh.zeta has come down.
@@ -192,6 +194,20 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                     predicted_descent);
       report.note = text;
     }
+    // Far from the optimum (the last |Dh.zeta| at least newton_start_descent h: steepest
+    // descent only) the linearization's interpolation error does not matter: coarser
+    // knots. Nearer, and for every Newton direction and convergence check, the fine ones.
+    // (Kept only when the iteration is repeated with a new regulator: the same iterate.)
+    const double spacing = newton_near ? options_.linearization_spacing
+                                       : std::max(options_.linearization_spacing, options_.far_linearization_spacing);
+    if (!linearized) {
+      linearized.emplace(problem_, result.trajectory, options_.threads, spacing);
+      linearized_spacing = spacing;
+    }
+    LocalModel& local = *linearized;
+    report.linearization_spacing = linearized_spacing;
+    const SolverOptions& steepest_options = newton_near ? options_ : far_options;
+    report.linearization_s = lap();
     // A steepest-descent direction does not need the regulator: on two threads it is
     // computed beside it, on copies of the problem and iterate (per-object caches).
     DescentDirection steepest;
@@ -206,7 +222,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       side_iterate = result.trajectory;
       side = std::thread([&, side_local = LocalModel(local, side_problem, side_iterate)]() mutable {
         try {
-          steepest_lq = solveDescent(side_local, false, options_, side_integrator, steepest, cancel);
+          steepest_lq = solveDescent(side_local, false, steepest_options, side_integrator, steepest, cancel);
         } catch (...) {
           side_failure = std::current_exception();
         }
@@ -235,7 +251,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // The steepest direction, computed here unless the side thread has.
     const bool steepest_on_side = !side_iterate.x.empty();
     auto solveSteepest = [&] {
-      if (!steepest_on_side) steepest_lq = solveDescent(local, false, options_, integrator, steepest, cancel);
+      if (!steepest_on_side) steepest_lq = solveDescent(local, false, steepest_options, integrator, steepest, cancel);
     };
     if (check_by_steepest) {
       solveSteepest();
@@ -278,7 +294,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
         return finish(SolverStatus::kFailed, lq.message);
       }
-      steepest_riccati_steps = lq.riccati_steps;
+      // Newton's budget is in steps of a Riccati at the fine settings: a far one takes
+      // about half as many (the arm: 624 against 1247 at iteration 0, 997 against 1907
+      // at iteration 8); by its own count the arm's first Newton Riccati (2113 steps)
+      // would have had 1.4x its steps, not the 3x meant.
+      steepest_riccati_steps = lq.riccati_steps * (&steepest_options == &far_options ? 2 : 1);
       report.method = DescentMethod::kSteepest;
     }
     report.descent = direction.descent;

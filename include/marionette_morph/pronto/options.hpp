@@ -114,6 +114,13 @@ struct SolverOptions {
   /// 3e-6 of the cost (Newton steps of 1/32, then no acceptable step); at the grid
   /// (10 ms, every knot of a grid-stored iterate) it converges with full Newton steps.
   double linearization_spacing = 0.01;
+  /// ... and this spacing while far from the optimum (the last |Dh.zeta| at least
+  /// newton_start_descent h: steepest iterations whose direction need not resolve the
+  /// cost to 1e-6): the arm's first 9 of 13 linearizations, half the knots each.
+  double far_linearization_spacing = 0.04;
+  /// ... where the steepest direction's LQ solves (riccati_integration) also step up to
+  /// that spacing, at this multiple of their relative tolerance.
+  double far_riccati_tolerance_scale = 10.0;
 };
 
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an

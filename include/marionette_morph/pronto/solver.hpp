@@ -44,6 +44,9 @@ struct IterationReport {
   std::string note;        ///< why Newton fell back, if it did
   /// The regulator was the previous iteration's (SolverOptions::regulator_reuse_decrease).
   bool regulator_kept = false;
+  /// Knot spacing (s) of the linearization this iteration used: far_linearization_spacing
+  /// while far from the optimum, else linearization_spacing (SolverOptions).
+  double linearization_spacing = 0.0;
   // Wall time of this iteration's parts (s).
   double linearization_s = 0.0;  ///< the linearization table along the iterate
   double regulator_s = 0.0;    ///< regulator Riccati (and, beside it, a steepest direction)
