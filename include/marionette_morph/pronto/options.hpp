@@ -116,10 +116,13 @@ struct SolverOptions {
   double linearization_spacing = 0.01;
   /// ... and this spacing while far from the optimum (the last |Dh.zeta| at least
   /// newton_start_descent h: steepest iterations whose direction need not resolve the
-  /// cost to 1e-6): the arm's first 9 of 13 linearizations, half the knots each.
+  /// cost to 1e-6): the arm's first 9 of 13 linearizations, a quarter of the knots each
+  /// (-6.8 % of its instructions; 20 ms: 13 iterations, the last Newton step at the
+  /// cost's noise; 30 to 100 ms: 12). Set it to linearization_spacing to turn it off.
   double far_linearization_spacing = 0.04;
   /// ... where the steepest direction's LQ solves (riccati_integration) also step up to
-  /// that spacing, at this multiple of their relative tolerance.
+  /// that spacing, at this multiple of their relative tolerance (the arm: -3 %; the
+  /// puppet's 1.0-1.5 s window, with the spacing, -13 %). 1 turns it off.
   double far_riccati_tolerance_scale = 10.0;
 };
 
