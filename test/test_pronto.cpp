@@ -545,20 +545,20 @@ TEST_F(WavingResult, LinearizationsAreCoarseOnlyFarFromTheOptimum) {
   EXPECT_DOUBLE_EQ(h.back().linearization_spacing, o.linearization_spacing);  // the convergence test
 }
 
-TEST(Solver, FarIterationEconomiesReachTheSameOptimum) {
+TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
   // Far from the optimum the linearization is coarser and the steepest LQ solves looser:
   // their directions are a little off, the path differs, the optimum must not (both
-  // measured at 12 iterations, costs 39.68621 and 39.68621).
-  WavingMorph w;
-  const SolverResult fine = solveOnOneThread(w, [](SolverOptions& options) {
+  // measured at 12 iterations, costs 39.68621 and 39.68621). The suite's morph (the
+  // config's options: one thread, the far economies on) against one with them off.
+  const SolverResult fine = solveOnOneThread(*waving_, [](SolverOptions& options) {
     options.far_linearization_spacing = options.linearization_spacing;
     options.far_riccati_tolerance_scale = 1.0;
   });
-  const SolverResult coarse = solveOnOneThread(w, [](SolverOptions&) {});
+  const SolverResult& coarse = *result_;
   ASSERT_EQ(fine.status, SolverStatus::kConverged) << fine.message;
   ASSERT_EQ(coarse.status, SolverStatus::kConverged) << coarse.message;
   for (const IterationReport& r : fine.history)
-    EXPECT_DOUBLE_EQ(r.linearization_spacing, w.config.options.linearization_spacing);
+    EXPECT_DOUBLE_EQ(r.linearization_spacing, waving_->config.options.linearization_spacing);
   EXPECT_NEAR(coarse.continuous_cost, fine.continuous_cost, 1e-6 * fine.continuous_cost);
   EXPECT_LE(coarse.iterations, 15);
 }

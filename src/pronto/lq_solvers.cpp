@@ -82,7 +82,7 @@ std::vector<double> thinnedTimes(const std::vector<double>& times, double spacin
 
 LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads, double spacing)
     : problem_(problem), iterate_(iterate), cost_(problem),
-      cached_time_(std::numeric_limits<double>::quiet_NaN()) {
+      cached_time_(std::numeric_limits<double>::quiet_NaN()), spacing_(spacing) {
   const Model& model = *problem.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
   x.resize(nx);
@@ -118,7 +118,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
 
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
     : x(other.x), u(other.u), a(other.a), b(other.b), A(other.A), B(other.B), problem_(problem), iterate_(iterate),
-      cost_(problem), cached_time_(std::numeric_limits<double>::quiet_NaN()),
+      cost_(problem), cached_time_(std::numeric_limits<double>::quiet_NaN()), spacing_(other.spacing_),
       linearization_table_(other.linearization_table_), buffer_(other.buffer_), newton_(other.newton_) {}
 
 void LocalModel::at(double t) {

@@ -76,7 +76,6 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   // gain serves): the final resampling reuses them (the regulator if the output
   // regulator's weights are the same).
   std::optional<LocalModel> linearized;
-  double linearized_spacing = 0.0;  // its knot spacing
   std::optional<FeedbackGain> regulated;
   double regulator_cost = 0.0;  // of the iterate `regulated` was built about
   std::string retry_note;       // for an iteration repeated with a new regulator
@@ -196,17 +195,16 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     }
     // Far from the optimum (the last |Dh.zeta| at least newton_start_descent h: steepest
     // descent only) the linearization's interpolation error does not matter: coarser
-    // knots. Nearer, and for every Newton direction and convergence check, the fine ones.
+    // knots, and the far options for the steepest direction. Nearer, and for every Newton
+    // direction and convergence check, the fine ones.
     // (Kept only when the iteration is repeated with a new regulator: the same iterate.)
-    const double spacing = newton_near ? options_.linearization_spacing
-                                       : std::max(options_.linearization_spacing, options_.far_linearization_spacing);
-    if (!linearized) {
-      linearized.emplace(problem_, result.trajectory, options_.threads, spacing);
-      linearized_spacing = spacing;
-    }
-    LocalModel& local = *linearized;
-    report.linearization_spacing = linearized_spacing;
-    const SolverOptions& steepest_options = newton_near ? options_ : far_options;
+    const bool far_out = !newton_near;
+    const double spacing = far_out ? std::max(options_.linearization_spacing, options_.far_linearization_spacing)
+                                   : options_.linearization_spacing;
+    LocalModel& local =
+        linearized ? *linearized : linearized.emplace(problem_, result.trajectory, options_.threads, spacing);
+    report.linearization_spacing = local.spacing();
+    const SolverOptions& steepest_options = far_out ? far_options : options_;
     report.linearization_s = lap();
     // A steepest-descent direction does not need the regulator: on two threads it is
     // computed beside it, on copies of the problem and iterate (per-object caches).
@@ -295,10 +293,11 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         return finish(SolverStatus::kFailed, lq.message);
       }
       // Newton's budget is in steps of a Riccati at the fine settings: a far one takes
-      // about half as many (the arm: 624 against 1247 at iteration 0, 997 against 1907
-      // at iteration 8); by its own count the arm's first Newton Riccati (2113 steps)
-      // would have had 1.4x its steps, not the 3x meant.
-      steepest_riccati_steps = lq.riccati_steps * (&steepest_options == &far_options ? 2 : 1);
+      // about half as many (the arm's iteration 0, the same iterate: 624 against 1247;
+      // its iteration 8 with and without the far settings: 997 against 1907); by its own
+      // count the arm's first Newton Riccati (2113 steps) would have had 1.4x its steps,
+      // not the 3x meant.
+      steepest_riccati_steps = lq.riccati_steps * (far_out ? 2 : 1);
       report.method = DescentMethod::kSteepest;
     }
     report.descent = direction.descent;

@@ -59,12 +59,15 @@ class LocalModel {
 
   const MorphProblem& problem() const { return problem_; }
   const TrackingCost& cost() const { return cost_; }
+  /// The knot spacing (s) the linearization was asked for.
+  double spacing() const { return spacing_; }
 
  private:
   const MorphProblem& problem_;
   const TrajectoryPair& iterate_;
   TrackingCost cost_;
   double cached_time_;
+  double spacing_;
   CubicSpline linearization_table_;
   Vector buffer_;
   struct NewtonTable {

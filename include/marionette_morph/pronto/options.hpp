@@ -122,7 +122,8 @@ struct SolverOptions {
   double far_linearization_spacing = 0.04;
   /// ... where the steepest direction's LQ solves (riccati_integration) also step up to
   /// that spacing, at this multiple of their relative tolerance (the arm: -3 %; the
-  /// puppet's 1.0-1.5 s window, with the spacing, -13 %). 1 turns it off.
+  /// puppet's 1.0-1.5 s window, with the spacing, -13 %). 1, with the far spacing at
+  /// most riccati_integration's max_step (as both at their 10 ms defaults), turns it off.
   double far_riccati_tolerance_scale = 10.0;
 };
 
