@@ -6,6 +6,7 @@
 #include <tf2_ros/transform_listener.h>
 
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <mutex>
 
@@ -107,6 +108,12 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
       {"negative iteration limit", "goal.max_iterations", [](MorphGoal& g) { g.max_iterations = -1; }},
       {"negative tolerance", "goal.tolerance", [](MorphGoal& g) { g.tolerance = -1e-3; }},
   };
+  // The running goal must not be disturbed: after each refusal it is still running or has
+  // finished on its own (it takes ~0.3 s here; since session 9's speed-up it has finished
+  // before the last refusals in one CI run in four, and the check that it was still
+  // active failed). It must still have been running at the first refusal, so the
+  // refusals are tested against a running morph.
+  int refused_while_running = 0;
   for (const Case& c : cases) {
     MorphGoal goal = wavingGoal(1.0);
     c.spoil(goal);
@@ -117,8 +124,15 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
     EXPECT_EQ(bad.getResult()->error_code, MorphResult::INVALID_GOAL) << c.fault;
     EXPECT_NE(bad.getResult()->message.find(c.expected), std::string::npos)
         << c.fault << ": message '" << bad.getResult()->message << "' does not contain '" << c.expected << "'";
-    EXPECT_EQ(client.getState(), State::ACTIVE) << "the running goal was disturbed by the " << c.fault << " goal";
+    const State running = client.getState();
+    EXPECT_TRUE(running == State::ACTIVE || running == State::SUCCEEDED)
+        << "the running goal was disturbed by the " << c.fault << " goal: " << running.toString();
+    if (running == State::ACTIVE) ++refused_while_running;
+    if (&c == &cases.front()) {
+      EXPECT_EQ(running, State::ACTIVE) << "the morph ended before the first refusal: nothing concurrent was tested";
+    }
   }
+  std::printf("%d of %zu bad goals refused while the morph ran\n", refused_while_running, cases.size());
 
   ASSERT_TRUE(done(client, 240.0)) << "the waving morph did not finish";
   ASSERT_EQ(client.getState(), State::SUCCEEDED) << client.getState().getText();
