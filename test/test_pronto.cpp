@@ -202,6 +202,10 @@ TEST_F(WavingResult, JointsTrackTheSourceWhereTheStringCanAct) {
 
 /// The package's options with tight integration tolerances: for checks whose oracle is
 /// a finite difference of integrated costs (the production tolerances are looser).
+/// Two solves of the waving morph that differ in their path reach the same optimum to
+/// this fraction of the cost (10x the tolerance: see FarIterationEconomiesReachTheSameOptimum).
+constexpr double kSameOptimum = 1e-5;
+
 SolverOptions tightOptions(SolverOptions options) {
   options.state_integration.relative_tolerance = 1e-10;
   options.state_integration.absolute_tolerance = 1e-12;
@@ -550,6 +554,11 @@ TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
   // their directions are a little off, the path differs, the optimum must not (both
   // measured at 12 iterations, costs 39.68621 and 39.68621). The suite's morph (the
   // config's options: one thread, the far economies on) against one with them off.
+  // Both end where the last Newton step meets the LQ solves' absolute-tolerance floor
+  // (|Dh.zeta| 1e-5 to 1e-4: README, session 10), so their costs agree to that noise,
+  // not to the tolerance: on another CPU of this VM (other round-off) 39.68608 against
+  // 39.68613. kSameOptimum is 10x the tolerance; an unfinished Newton phase (one
+  // iteration short) is 1.4e-3 off.
   const SolverResult fine = solveOnOneThread(*waving_, [](SolverOptions& options) {
     options.far_linearization_spacing = options.linearization_spacing;
     options.far_riccati_tolerance_scale = 1.0;
@@ -559,7 +568,7 @@ TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
   ASSERT_EQ(coarse.status, SolverStatus::kConverged) << coarse.message;
   for (const IterationReport& r : fine.history)
     EXPECT_DOUBLE_EQ(r.linearization_spacing, waving_->config.options.linearization_spacing);
-  EXPECT_NEAR(coarse.continuous_cost, fine.continuous_cost, 1e-6 * fine.continuous_cost);
+  EXPECT_NEAR(coarse.continuous_cost, fine.continuous_cost, kSameOptimum * fine.continuous_cost);
   EXPECT_LE(coarse.iterations, 15);
 }
 
@@ -607,29 +616,33 @@ TEST_F(WavingResult, RegulatorsAreKeptOnlyAfterFullStepsThatLoweredTheCostByLitt
     EXPECT_LT(built_at_cost - h[k].cost, fraction * h[k].cost) << "iteration " << k;
   }
   EXPECT_GE(kept, 2);  // the arm's last iterations move the iterate little
-  // A new regulator every iteration: the same iterations and the same optimum.
+  // A new regulator every iteration: the same optimum (to its convergence noise, see
+  // kSameOptimum; 39.68608 against 39.68618 on one CPU of this VM) in as many iterations
+  // give or take the last one (which one meets that noise).
   SolverOptions fresh = waving_->config.options;
   fresh.regulator_reuse_decrease = 0.0;
   const SolverResult r = ProntoSolver(waving_->problem, fresh).solve(waving_->initial);
   ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
   for (const IterationReport& report : r.history) EXPECT_FALSE(report.regulator_kept);
-  EXPECT_EQ(r.iterations, result_->iterations);
-  EXPECT_NEAR(r.continuous_cost, result_->continuous_cost, waving_->config.options.tolerance * r.continuous_cost);
+  EXPECT_NEAR(r.iterations, result_->iterations, 1);
+  EXPECT_NEAR(r.continuous_cost, result_->continuous_cost, kSameOptimum * r.continuous_cost);
   std::printf("%d of %zu iterations kept the regulator\n", kept, h.size());
 }
 
 TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
-  // Regulators kept after every full step (a huge reuse fraction) and only three trials
-  // a search: at iteration 15, at the optimum (|Dh.zeta| 1.6e-6 h), no trial is accepted
-  // with the kept regulator (measured). The iteration is repeated with a new one and
-  // says so; its search may then fail on its own (three trials at the cost's
-  // resolution), but a solve never ends on a search judged with a kept regulator.
-  // (Measured with every iteration's linearization and LQ solves as near the optimum:
-  // the scenario's path.)
+  // Regulators kept after every full step (a huge reuse fraction), only three trials a
+  // search, and a tolerance past the cost's resolution: the solve goes on at the optimum
+  // until a search accepts nothing, and the step before it was a full one, so that
+  // search is judged with a kept regulator. The iteration is repeated with a new one and
+  // says so; its search may then fail on its own (at the cost's resolution), but a solve
+  // never ends on a search judged with a kept regulator. (The tolerance makes the
+  // scenario independent of the path: without it, it arose at iteration 15 on one CPU
+  // of this VM and not at all on another.)
   WavingMorph w;
   const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
     options.regulator_reuse_decrease = 1e9;
     options.max_line_search_trials = 3;
+    options.tolerance = 1e-12;
     options.far_linearization_spacing = options.linearization_spacing;
     options.far_riccati_tolerance_scale = 1.0;
   });
