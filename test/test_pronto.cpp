@@ -200,12 +200,12 @@ TEST_F(WavingResult, JointsTrackTheSourceWhereTheStringCanAct) {
               samples_->rms_position_error[1]);
 }
 
-/// The package's options with tight integration tolerances: for checks whose oracle is
-/// a finite difference of integrated costs (the production tolerances are looser).
 /// Two solves of the waving morph that differ in their path reach the same optimum to
 /// this fraction of the cost (10x the tolerance: see FarIterationEconomiesReachTheSameOptimum).
 constexpr double kSameOptimum = 1e-5;
 
+/// The package's options with tight integration tolerances: for checks whose oracle is
+/// a finite difference of integrated costs (the production tolerances are looser).
 SolverOptions tightOptions(SolverOptions options) {
   options.state_integration.relative_tolerance = 1e-10;
   options.state_integration.absolute_tolerance = 1e-12;
@@ -643,8 +643,6 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
     options.regulator_reuse_decrease = 1e9;
     options.max_line_search_trials = 3;
     options.tolerance = 1e-12;
-    options.far_linearization_spacing = options.linearization_spacing;
-    options.far_riccati_tolerance_scale = 1.0;
   });
   ASSERT_FALSE(r.history.empty());
   int repeated = 0;
