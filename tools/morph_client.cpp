@@ -153,15 +153,29 @@ void writeSummaryJson(const std::string& path, const std::string& state, const M
   writeFileAtomically(path, j.str());
 }
 
-/// A bag of the server's output topics (latched on the server) at the result's stamp.
+/// The connection header `rosbag record` stores for a latched publisher of M: with it
+/// `rosbag play` publishes the message latched, as the server does.
+template <class M>
+boost::shared_ptr<ros::M_string> latchedConnectionHeader(const M& message) {
+  auto header = boost::make_shared<ros::M_string>();
+  (*header)["type"] = ros::message_traits::datatype(message);
+  (*header)["md5sum"] = ros::message_traits::md5sum(message);
+  (*header)["message_definition"] = ros::message_traits::definition(message);
+  (*header)["callerid"] = ros::this_node::getName();
+  (*header)["latching"] = "1";
+  return header;
+}
+
+/// A bag of the server's output topics (latched on the server, and in the bag) at the
+/// result's stamp.
 void writeResultBag(const std::string& path, const std::string& prefix, const MorphResult& r) {
   const std::string tmp = path + ".partial";
   {
     rosbag::Bag bag(tmp, rosbag::bagmode::Write);
     const ros::Time t = r.trajectory.header.stamp.isZero() ? ros::TIME_MIN : r.trajectory.header.stamp;
-    bag.write(prefix + "admissible_trajectory", t, r.trajectory);
-    bag.write(prefix + "string_setpoints", t, r.strings);
-    bag.write(prefix + "source_skeleton", t, r.source_skeleton);
+    bag.write(prefix + "admissible_trajectory", t, r.trajectory, latchedConnectionHeader(r.trajectory));
+    bag.write(prefix + "string_setpoints", t, r.strings, latchedConnectionHeader(r.strings));
+    bag.write(prefix + "source_skeleton", t, r.source_skeleton, latchedConnectionHeader(r.source_skeleton));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw MorphError(path + ": cannot write the bag");
 }

@@ -60,7 +60,13 @@ TEST(MorphClient, JointStateBagBecomesAGoalAndTheResultIsWritten) {
   rosbag::Bag bag(result_bag, rosbag::bagmode::Read);
   rosbag::View view(bag);
   std::set<std::string> topics;
-  for (const rosbag::MessageInstance& m : view) topics.insert(m.getTopic());
+  for (const rosbag::MessageInstance& m : view) {
+    topics.insert(m.getTopic());
+    // Latched, as on the server: `rosbag play --keep-alive` serves late subscribers.
+    const boost::shared_ptr<const ros::M_string> connection = m.getConnectionHeader();
+    ASSERT_TRUE(connection && connection->count("latching")) << m.getTopic();
+    EXPECT_EQ(connection->at("latching"), "1") << m.getTopic();
+  }
   EXPECT_EQ(topics, (std::set<std::string>{"/morph_server/admissible_trajectory", "/morph_server/string_setpoints",
                                            "/morph_server/source_skeleton"}));
   std::ifstream json(report);
