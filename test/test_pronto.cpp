@@ -478,6 +478,29 @@ TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) 
   EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
 }
 
+TEST(Solver, AnIterateCostedByALooseTrialIsReEvaluatedNotTakenForTheCostsResolution) {
+  // Trials 30x looser than the package's (trial_tolerance_factor 0.03): iteration 10's
+  // full Newton step is accepted at relative tolerance 8.6e-5 with a cost 1e-3 below its
+  // true value, below the optimum's. No step of iteration 11 (promising 1.4e-4) can then
+  // pass against it, and the solve ended "converged to the cost's resolution" at
+  // |Dh.zeta| 2.8e-4, 7x the tolerance (measured). The iterate must be re-evaluated at
+  // the state tolerance and the iteration repeated, to a real convergence.
+  WavingMorph w;
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) { options.trial_tolerance_factor = 0.03; });
+  ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+  int re_evaluated = 0;
+  for (const IterationReport& h : r.history) re_evaluated += h.note.find("the iterate re-evaluated") != std::string::npos;
+  EXPECT_GE(re_evaluated, 1) << "no iterate was re-evaluated (if no accepted trial undercuts the optimum on this "
+                                "path any more, the scenario is not forced): "
+                             << r.message;
+  EXPECT_EQ(r.message.find("resolution"), std::string::npos) << r.message;
+  EXPECT_LE(std::abs(r.history.back().descent), w.config.options.tolerance * r.history.back().cost);
+  EXPECT_NEAR(r.continuous_cost, 39.6861, kSameOptimum * 39.6861);
+  // The history carries accurate costs: the undercutting one appears only in the note.
+  for (size_t k = 1; k < r.history.size(); ++k) EXPECT_LT(r.history[k].cost, r.history[k - 1].cost) << "iteration " << k;
+  EXPECT_LE(r.iterations, 15);
+}
+
 TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIteration) {
   // The waving morph at a tolerance of 1e-8 of the cost: after iteration 11 the quadratic
   // model predicts |Dh.zeta| 5e-9 (below a tenth of the tolerance, 4e-7), the steepest

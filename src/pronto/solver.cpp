@@ -139,6 +139,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   int newton_not_before = 0, newton_wait = 1;
   long steepest_riccati_steps = 0;  // of the last steepest-descent Riccati (Newton's budget)
   double newton_retry_below = std::numeric_limits<double>::infinity();
+  // The relative tolerance result.cost was integrated at: an accepted trial's (looser far
+  // from the optimum), or the state tolerance.
+  double iterate_tolerance = options_.state_integration.relative_tolerance;
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
     report.iteration = iteration;
@@ -229,6 +232,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     const bool reuse_regulator = regulated.has_value();
     report.regulator_kept = reuse_regulator;
     appendNote(report, retry_note);
+    const std::string carried_note = retry_note;  // passed on if this iteration is repeated too
     retry_note.clear();
     FeedbackGain& regulator = reuse_regulator ? *regulated : regulated.emplace();
     LqOutcome lq;
@@ -346,6 +350,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta) is exact to
     // O(gamma^2) there, so what remains is the evaluation noise.
     double trial_deviation = 0.0;
+    double trial_model_change = 0.0, trial_cost = 0.0;  // of the last trial: predicted change, cost
     // A trial at gamma must resolve a decrease of about gamma |Dh.zeta|: its projection
     // integrates at a relative tolerance in proportion (SolverOptions::trial_tolerance_factor).
     auto trial_tolerance = [&](double g) {
@@ -373,7 +378,9 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         return false;
       }
       const double curvature = report.method == DescentMethod::kNewton ? 0.5 * g * g : 0.0;
-      trial_deviation = std::abs(candidate.cost - (result.cost + direction.descent * (g - curvature)));
+      trial_model_change = direction.descent * (g - curvature);
+      trial_cost = candidate.cost;
+      trial_deviation = std::abs(candidate.cost - (result.cost + trial_model_change));
       if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
       current = std::move(candidate);
       gamma = g;
@@ -391,6 +398,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // does not reproduce the iterate (its closed loop diverges from it) and no step can
     // be resolved: a failed search that says so, never a convergence.
     double resolution = -1.0, base_cost = 0.0;
+    std::optional<ProjectionOutcome> base_projection;  // the iterate re-projected at the state tolerance
     const double noise_limit = std::max(1e-3 * std::abs(result.cost), 10.0 * cost_noise);
     for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
       if (below_noise(gamma)) {
@@ -403,6 +411,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         if (base.ok) {
           base_cost = base.cost;
           resolution = std::max(std::abs(base.cost - result.cost), trial_deviation);
+          base_projection = std::move(base);
         }
         break;
       }
@@ -453,6 +462,29 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       emit();
       return finish(SolverStatus::kLineSearchFailed, text);
     }
+    // The iterate's cost from a trial looser than the state tolerance can sit below its
+    // true value by more than the next step's decrease (seen: 1e-3 below the optimum's
+    // cost, the next Newton step promising 1.4e-4): no step then passes, and the gap
+    // alone would read as the cost's resolution. The iterate re-projected at the state
+    // tolerance replaces it (it is admissible, and its cost is the accurate one) and the
+    // iteration is repeated, once per such iterate; a resolution the last trial's own
+    // deviation (from the local model about the accurate cost) shows stays a convergence.
+    const bool tight_iterate = iterate_tolerance <= options_.state_integration.relative_tolerance;
+    if (!accepted && resolution >= 0.5 * std::abs(direction.descent) && !tight_iterate && base_projection &&
+        std::abs(trial_cost - (base_projection->cost + trial_model_change)) < 0.5 * std::abs(direction.descent)) {
+      char text[300];
+      std::snprintf(text, sizeof text,
+                    "the iterate re-evaluated: its cost %.10g came from a trial at relative tolerance %.2g, at the "
+                    "state tolerance it is %.10g, more than the step's promised decrease: the iteration again",
+                    result.cost, iterate_tolerance, base_projection->cost);
+      retry_note = carried_note.empty() ? text : carried_note + "; " + text;
+      linearized.reset();  // it refers to the iterate being replaced
+      result.trajectory = std::move(base_projection->trajectory);
+      result.cost = base_projection->cost;
+      iterate_tolerance = options_.state_integration.relative_tolerance;
+      --iteration;
+      continue;
+    }
     if (!accepted && resolution >= 0.5 * std::abs(direction.descent)) {
       char text[200];
       std::snprintf(text, sizeof text,
@@ -483,6 +515,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (!keep_regulator) regulated.reset();
     result.trajectory = std::move(current.trajectory);
     result.cost = current.cost;
+    iterate_tolerance = report.trial_tolerance;
     result.iterations = iteration + 1;
   }
 }
