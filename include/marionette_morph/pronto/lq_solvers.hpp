@@ -28,8 +28,10 @@ void parallelFor(int count, int threads, const std::function<void(int first, int
 /// Optional Newton terms: the Hessians of costate' f, tabulated on the problem grid.
 class LocalModel {
  public:
-  /// Linearizes along `iterate` on `threads` threads, at knots about `spacing` (s) apart.
-  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads = 1, double spacing = 0.02);
+  /// Linearizes along `iterate` on `threads` threads, at knots about `spacing` (s) apart
+  /// (the solver's default unless given: SolverOptions::linearization_spacing).
+  LocalModel(const MorphProblem& problem, const TrajectoryPair& iterate, int threads = 1,
+             double spacing = kDefaultLinearizationSpacing);
   /// The same linearization, bound to copies of its problem and iterate (for use on
   /// another thread: evaluation caches are per object).
   LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate);

@@ -10,6 +10,9 @@ namespace YAML { class Node; }
 
 namespace marionette_morph {
 
+/// SolverOptions::linearization_spacing's default (s), also LocalModel's.
+inline constexpr double kDefaultLinearizationSpacing = 0.01;
+
 struct SolverOptions {
   int max_iterations = 50;
   /// Converged when |Dh . zeta| <= tolerance * h (relative to the cost).
@@ -113,7 +116,7 @@ struct SolverOptions {
   /// interpolation error is a floor under Dh.zeta: at 20 ms a 2 s arm morph stalled near
   /// 3e-6 of the cost (Newton steps of 1/32, then no acceptable step); at the grid
   /// (10 ms, every knot of a grid-stored iterate) it converges with full Newton steps.
-  double linearization_spacing = 0.01;
+  double linearization_spacing = kDefaultLinearizationSpacing;
   /// ... and this spacing while far from the optimum (the last |Dh.zeta| at least
   /// newton_start_descent h: steepest iterations whose direction need not resolve the
   /// cost to 1e-6): the arm's first 9 of 13 linearizations, a quarter of the knots each
