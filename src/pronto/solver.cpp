@@ -346,11 +346,14 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (report.method == DescentMethod::kSteepest && !result.history.empty() && result.history.back().step > 0.0)
       gamma = std::min(1.0, result.history.back().step / options_.armijo_beta);
     std::string last_failure;
-    // |observed - predicted| cost of the last (smallest) trial: the local model (Newton:
-    // h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta) is exact to
-    // O(gamma^2) there, so what remains is the evaluation noise.
-    double trial_deviation = 0.0;
-    double trial_model_change = 0.0, trial_cost = 0.0;  // of the last trial: predicted change, cost
+    // The iterate's cost that the last judged trial implies through the local model
+    // (Newton: h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta), exact to
+    // O(gamma^2) at the last (smallest) trial: its distance from a cost of the iterate is
+    // that evaluation's noise.
+    std::optional<double> trial_implied_cost;
+    auto trial_deviation = [&](double iterate_cost) {
+      return trial_implied_cost ? std::abs(*trial_implied_cost - iterate_cost) : 0.0;
+    };
     // A trial at gamma must resolve a decrease of about gamma |Dh.zeta|: its projection
     // integrates at a relative tolerance in proportion (SolverOptions::trial_tolerance_factor).
     auto trial_tolerance = [&](double g) {
@@ -378,9 +381,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         return false;
       }
       const double curvature = report.method == DescentMethod::kNewton ? 0.5 * g * g : 0.0;
-      trial_model_change = direction.descent * (g - curvature);
-      trial_cost = candidate.cost;
-      trial_deviation = std::abs(candidate.cost - (result.cost + trial_model_change));
+      trial_implied_cost = candidate.cost - direction.descent * (g - curvature);
       if (candidate.cost > result.cost + options_.armijo_alpha * g * direction.descent) return false;
       current = std::move(candidate);
       gamma = g;
@@ -397,7 +398,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // h, or 10x the tolerance's share if that is larger): then this iteration's regulator
     // does not reproduce the iterate (its closed loop diverges from it) and no step can
     // be resolved: a failed search that says so, never a convergence.
-    double resolution = -1.0, base_cost = 0.0;
+    double resolution = -1.0;  // measured (>= 0) only with base_projection
     std::optional<ProjectionOutcome> base_projection;  // the iterate re-projected at the state tolerance
     const double noise_limit = std::max(1e-3 * std::abs(result.cost), 10.0 * cost_noise);
     for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
@@ -409,8 +410,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
           return finish(SolverStatus::kCancelled, "cancelled");
         }
         if (base.ok) {
-          base_cost = base.cost;
-          resolution = std::max(std::abs(base.cost - result.cost), trial_deviation);
+          resolution = std::max(std::abs(base.cost - result.cost), trial_deviation(result.cost));
           base_projection = std::move(base);
         }
         break;
@@ -457,7 +457,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
                     "does not reproduce the iterate (re-projected cost %.6g, the iterate's %.6g; trials at small "
                     "steps deviate from the local model by %.3g): its feedback does not stabilize the iterate "
                     "(see the regulator options)",
-                    base_cost, result.cost, trial_deviation);
+                    base_projection->cost, result.cost, trial_deviation(result.cost));
       appendNote(report, text);
       emit();
       return finish(SolverStatus::kLineSearchFailed, text);
@@ -471,7 +471,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // deviation (from the local model about the accurate cost) shows stays a convergence.
     const bool tight_iterate = iterate_tolerance <= options_.state_integration.relative_tolerance;
     if (!accepted && resolution >= 0.5 * std::abs(direction.descent) && !tight_iterate && base_projection &&
-        std::abs(trial_cost - (base_projection->cost + trial_model_change)) < 0.5 * std::abs(direction.descent)) {
+        trial_deviation(base_projection->cost) < 0.5 * std::abs(direction.descent)) {
       char text[300];
       std::snprintf(text, sizeof text,
                     "the iterate re-evaluated: its cost %.10g came from a trial at relative tolerance %.2g, at the "
