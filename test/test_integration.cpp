@@ -150,6 +150,30 @@ TEST(DenseTrajectory, LinearInterpolationRepresentsAPiecewiseLinearFunctionExact
   EXPECT_DOUBLE_EQ(yd[0], -2.0);
 }
 
+TEST(DenseTrajectory, FindSegmentFromAnyHintIsTheSegmentBisectionFinds) {
+  // Uneven knots; times inside, on knots, outside and NaN, hints near (the walk) and
+  // far (the bisection) from the answer.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> gap(0.001, 0.02), where(-0.05, 1.05);
+  std::vector<double> times{0.0};
+  while (times.back() < 1.0) times.push_back(times.back() + gap(rng));
+  const int n = static_cast<int>(times.size());
+  auto bisection = [&](double t) {
+    const auto it = std::upper_bound(times.begin(), times.end(), t);
+    return std::clamp(static_cast<int>(it - times.begin()) - 1, 0, n - 2);
+  };
+  std::uniform_int_distribution<int> hint(-3, n + 3);
+  for (int trial = 0; trial < 20000; ++trial) {
+    const double t = trial % 10 == 0 ? times[trial % n] : where(rng);
+    const int h = hint(rng), k = findSegment(times, t, h);
+    ASSERT_GE(t, times[k] - (t < times.front() ? 1.0 : 0.0)) << "t " << t << " hint " << h;
+    ASSERT_LE(t, times[k + 1] + (t > times.back() ? 1.0 : 0.0)) << "t " << t << " hint " << h;
+    if (t < times[k] || t > times[k + 1] || !(t != times[k + 1])) continue;  // ends; shared knots may go either way
+    ASSERT_EQ(k, bisection(t)) << "t " << t << " hint " << h;
+  }
+  EXPECT_EQ(findSegment(times, std::nan(""), n / 2), bisection(std::nan("")));
+}
+
 TEST(Cvodes, BackwardIntegrationRecordsInIncreasingTime) {
   for (const bool explicit_rk : {false, true}) {
     Oscillator osc(1.0);

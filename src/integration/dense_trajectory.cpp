@@ -9,7 +9,16 @@ int findSegment(const std::vector<double>& times, double t, int hint) {
   if (n < 2) return 0;
   int k = std::clamp(hint, 0, n - 2);
   if (t >= times[k] && t <= times[k + 1]) return k;
-  if (k + 2 < n && t >= times[k + 1] && t <= times[k + 2]) return k + 1;
+  // Integrators step through in order, a few knots at a time: a short walk from the
+  // hint, then bisection.
+  constexpr int kWalk = 8;
+  if (t > times[k + 1]) {
+    for (int j = k + 1; j <= std::min(k + kWalk, n - 2); ++j)
+      if (t <= times[j + 1]) return j;
+  } else {
+    for (int j = k - 1; j >= std::max(k - kWalk, 0); --j)
+      if (t >= times[j]) return j;
+  }
   const auto it = std::upper_bound(times.begin(), times.end(), t);
   return std::clamp(static_cast<int>(it - times.begin()) - 1, 0, n - 2);
 }
