@@ -86,7 +86,12 @@ optimizer:
   # of the steps against 1e-10; 1e-7 another 30 % of the line search (10 s CMU window:
   # 48 s -> 38 s, same cost to 0.02 %). The reported result is re-projected at the
   # tight output tolerances either way.
-  state_integration: {absolute_tolerance: 1.0e-7}
+  # The records stay at the grid (no record_refinement, the default elsewhere): on motion
+  # capture the grid's Hermite misses the solution in most intervals, so refinement kept
+  # 85 % of the step ends and made the 10 s CMU window 40 s -> 52-56 s, its optimizer cost
+  # at the limit 1421.09 -> 1419.63 but the 100 Hz result 1442.94 -> 1445.31 (the 0-0.5 s
+  # window's 903 -> 925): features finer than the result's samples, chased for nothing.
+  state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 0}
   # A firmer projection than the default (input weight x10): on the 10 s CMU window the
   # steepest iterations take longer steps (cost 1569 after 5 iterations against 3409).
   regulator_input_scale: 1.0

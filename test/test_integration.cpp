@@ -174,6 +174,76 @@ TEST(DenseTrajectory, FindSegmentFromAnyHintIsTheSegmentBisectionFinds) {
   EXPECT_EQ(findSegment(times, std::nan(""), n / 2), bisection(std::nan("")));
 }
 
+/// y' = cos t + a exp(-((t - tc) / w)^2): a smooth solution with a fast rise (width w)
+/// between two grid times. onStep's times are kept.
+class NarrowBump : public OdeSystem {
+ public:
+  static constexpr double kCentre = 0.515, kWidth = 0.002, kHeight = 50.0;
+  int dimension() const override { return 1; }
+  bool rhs(double t, const Vector&, Vector& ydot) override {
+    ydot.resize(1);
+    ydot[0] = std::cos(t) + kHeight * std::exp(-std::pow((t - kCentre) / kWidth, 2));
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double, const Vector&, Eigen::Ref<Matrix> j) override {
+    j.setZero();
+    return true;
+  }
+  void onStep(double t, const Vector&, bool) override { seen.push_back(t); }
+  static double exact(double t) {
+    return std::sin(t) + kHeight * kWidth * std::sqrt(M_PI) / 2 * (1 + std::erf((t - kCentre) / kWidth));
+  }
+  std::vector<double> seen;
+};
+
+TEST(Cvodes, RecordRefinementKeepsTheStepEndsWhereTheGridsHermiteMissesTheSolution) {
+  const std::vector<double> g = grid(0, 1, 0.01);
+  CvodesIntegrator integrator;
+  auto worstRecordError = [](const DenseTrajectory& record) {
+    double worst = 0.0;
+    Vector y(1);
+    for (double t = 0.0; t <= 1.0; t += 1e-4) {
+      record.evaluate(t, y);
+      worst = std::max(worst, std::abs(y[0] - NarrowBump::exact(t)));
+    }
+    return worst;
+  };
+  auto run = [&](double refinement, bool every_step, NarrowBump& bump) {
+    IntegratorSettings s;
+    s.relative_tolerance = 1e-8;
+    s.absolute_tolerance = 1e-10;
+    s.max_step = 0.004;  // steps inside every grid interval: the smooth ones are not kept
+    s.report_every_step = every_step;
+    s.record_refinement = refinement;
+    DenseTrajectory record;
+    const IntegrationOutcome out = integrator.integrate(bump, 0.0, 1.0, Vector::Zero(1), g, s, &record);
+    EXPECT_TRUE(out.ok()) << out.message;
+    EXPECT_NEAR(out.final_state[0], NarrowBump::exact(1.0), 1e-6);
+    return record;
+  };
+  NarrowBump grid_only, refined, every;
+  const DenseTrajectory a = run(0.0, false, grid_only), b = run(3.0, false, refined), c = run(0.0, true, every);
+  // The grid alone cannot carry the rise (its Hermite misses by a sizeable part of it).
+  ASSERT_EQ(a.numKnots(), static_cast<int>(g.size()));
+  EXPECT_GT(worstRecordError(a), 1e-3);
+  // Refined: the rise's step ends are kept, as accurate as the every-step record, with
+  // far fewer knots (the smooth stretches stay at the grid).
+  EXPECT_GT(b.numKnots(), a.numKnots());
+  EXPECT_LT(b.numKnots() - a.numKnots(), (c.numKnots() - a.numKnots()) / 2);
+  EXPECT_LT(worstRecordError(b), 1e-6);
+  EXPECT_LT(worstRecordError(c), 1e-6);
+  for (int k = 0; k < b.numKnots(); ++k) {
+    const double t = b.times()[k];
+    const bool on_grid = std::abs(t - g[std::lround(t / 0.01)]) < 1e-12;
+    if (!on_grid) {  // the rise's interval and its neighbours (its tails)
+      EXPECT_NEAR(t, NarrowBump::kCentre, 0.02) << "a kept step end away from the rise";
+    }
+  }
+  // onStep saw every recorded knot, in order.
+  EXPECT_EQ(refined.seen, b.times());
+}
+
 TEST(Cvodes, BackwardIntegrationRecordsInIncreasingTime) {
   for (const bool explicit_rk : {false, true}) {
     Oscillator osc(1.0);

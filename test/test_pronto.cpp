@@ -6,6 +6,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <functional>
+#include <random>
 #include <thread>
 
 #include "marionette_morph/pronto/lq_solvers.hpp"
@@ -599,8 +600,9 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   SolverOptions o;
   applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, "
                           "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
-                          "output_integration: {explicit_runge_kutta: false}}"),
+                          "output_integration: {explicit_runge_kutta: false}, state_integration: {record_refinement: 10}}"),
                o, "test.yaml");
+  EXPECT_DOUBLE_EQ(o.state_integration.record_refinement, 10.0);
   EXPECT_DOUBLE_EQ(o.far_linearization_spacing, 0.03);
   EXPECT_DOUBLE_EQ(o.far_riccati_tolerance_scale, 3.0);
   EXPECT_DOUBLE_EQ(o.newton_start_descent, 0.2);
@@ -609,7 +611,7 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   EXPECT_TRUE(SolverOptions().output_integration.explicit_runge_kutta);  // the default
   for (const char* bad :
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
-        "{far_riccati_tolerance_scale: 0.5}"}) {
+        "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");
@@ -666,6 +668,9 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
     options.regulator_reuse_decrease = 1e9;
     options.max_line_search_trials = 3;
     options.tolerance = 1e-12;
+    // Grid-only records: with the refined ones this solve ends converged at the
+    // derivative's resolution before any search fails (a path of its own).
+    options.state_integration.record_refinement = 0.0;
   });
   ASSERT_FALSE(r.history.empty());
   int repeated = 0;
@@ -707,6 +712,47 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   EXPECT_LT(r.cost, r.history.back().cost);     // the step accepted before the cancel is kept
 }
 
+
+TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
+  // 4 s of the waving motion with +-0.017 rad of uniform noise at 120 Hz, smoothed at
+  // 5 Hz as motion capture would be: what is left varies within the 10 ms grid. Iterates
+  // and directions stored only at the grid stall far from the optimum (their Hermite
+  // interpolation is not the solution the trials integrate); with the step ends kept
+  // where the grid misses (IntegratorSettings::record_refinement, the default) Newton
+  // converges.
+  auto ramp = [](double t, double a, double b) {
+    const double s = std::clamp((t - a) / (b - a), 0.0, 1.0);
+    return s * s * s * (10 - 15 * s + 6 * s * s);
+  };
+  std::mt19937 rng(1);
+  auto noise = [&] { return 0.017 * (2.0 * static_cast<double>(rng()) / 4294967295.0 - 1.0); };
+  SourceMotion motion;
+  motion.origin = "noisy waving";
+  motion.joints = {"shoulder", "elbow"};
+  motion.positions.resize(481, 2);
+  for (int k = 0; k <= 480; ++k) {
+    const double t = k / 120.0, e = ramp(t, 0.3, 1.0) - ramp(t, 3.0, 3.7);
+    motion.times.push_back(t);
+    motion.positions(k, 0) = 1.1 * e + noise();
+    motion.positions(k, 1) = 0.5 + e * (0.2 + 0.45 * std::sin(M_PI * (t - 1))) + noise();
+  }
+  MorphConfig config = loadMorphConfig("paper_arm");
+  config.source_smoothing_hz = 5.0;
+  const MorphProblem problem = buildMorphProblem(config, motion);
+  auto solve = [&](double refinement) {
+    SolverOptions options = config.options;
+    options.state_integration.record_refinement = refinement;
+    return ProntoSolver(problem, options).solve(
+        constantTrajectory(problem.start_time, problem.end_time, problem.initial_state, Vector::Zero(2)));
+  };
+  ASSERT_GT(SolverOptions().state_integration.record_refinement, 0.0) << "refinement is the default";
+  const SolverResult refined = solve(SolverOptions().state_integration.record_refinement);
+  EXPECT_TRUE(refined.converged()) << refined.message;
+  EXPECT_LE(refined.iterations, 20);
+  const SolverResult grid_only = solve(0.0);
+  EXPECT_FALSE(grid_only.converged()) << "the grid-only records no longer stall here: is this test still needed?";
+  EXPECT_GT(grid_only.cost, refined.continuous_cost * 1.05) << grid_only.message;
+}
 
 TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
   // The elbow jumps by 1 rad at t = 1 s: no marionette follows a step. The result stays

@@ -309,6 +309,65 @@ class KnotRecord {
   std::vector<double> t_, y_, d_;
 };
 
+/// Step ends held back while a grid interval is open (IntegratorSettings::
+/// record_refinement): recorded only if the cubic Hermite through the interval's grid
+/// knots misses one of them by more than `factor` times the tolerance (weighted RMS).
+class RefinementBuffer {
+ public:
+  RefinementBuffer(int n, double factor) : n_(n), factor_(factor), y0_(n), d0_(n), hermite_(n) {}
+  bool active() const { return factor_ > 0.0; }
+  void setOpeningKnot(double t, const Vector& y, const Vector& d) {
+    t0_ = t;
+    y0_ = y;
+    d0_ = d;
+    t_.clear();
+    y_.clear();
+    d_.clear();
+  }
+  void add(double t, const Eigen::Ref<const Vector>& y, const Eigen::Ref<const Vector>& d) {
+    t_.push_back(t);
+    y_.insert(y_.end(), y.data(), y.data() + n_);
+    d_.insert(d_.end(), d.data(), d.data() + n_);
+    ++held_;
+  }
+  /// Whether the Hermite from the opening knot to (t1, y1, d1) misses a held step end.
+  bool missedByHermite(double t1, const Vector& y1, const Vector& d1, double rtol, double atol) {
+    const double h = t1 - t0_;
+    for (size_t i = 0; i < t_.size(); ++i) {
+      const double s = (t_[i] - t0_) / h, s2 = s * s, s3 = s2 * s;
+      const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
+      hermite_ = h00 * y0_ + (h10 * h) * d0_ + h01 * y1 + (h11 * h) * d1;
+      const Eigen::Map<const Vector> yi(y_.data() + i * n_, n_);
+      double sum = 0.0;
+      for (int j = 0; j < n_; ++j) {
+        const double e = (hermite_[j] - yi[j]) / (rtol * std::abs(yi[j]) + atol);
+        sum += e * e;
+      }
+      if (!(std::sqrt(sum / n_) <= factor_)) return true;
+    }
+    return false;
+  }
+  /// keep(t, y, y') for every held step end, in order.
+  template <class Keep>
+  void flush(Keep keep) {
+    for (size_t i = 0; i < t_.size(); ++i) {
+      held_y_ = Eigen::Map<const Vector>(y_.data() + i * n_, n_);
+      keep(t_[i], held_y_, Eigen::Map<const Vector>(d_.data() + i * n_, n_));
+    }
+    kept_ += static_cast<long>(t_.size());
+  }
+  long held() const { return held_; }
+  long kept() const { return kept_; }
+
+ private:
+  int n_;
+  double factor_;
+  double t0_ = 0.0;
+  Vector y0_, d0_, hermite_, held_y_;
+  std::vector<double> t_, y_, d_;
+  long held_ = 0, kept_ = 0;
+};
+
 /// The outcome before the first step: at t0 with y0 and zero quadratures.
 IntegrationOutcome initialOutcome(double t0, const Vector& y0, int quadratures) {
   IntegrationOutcome out;
@@ -563,6 +622,20 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     if (!system.rhs(t0, y_now, impl.ydot)) return fail("the right-hand side failed at the initial time");
     knots.keep(t0, y_now, impl.ydot);
   }
+  // Grid storage with refinement: the step ends since the last grid knot wait here
+  // until the interval's closing knot shows whether the grid's Hermite misses them.
+  RefinementBuffer pending(n, record && !settings.report_every_step && settings.record_refinement > 0.0
+                                  ? settings.record_refinement : 0.0);
+  if (pending.active()) pending.setOpeningKnot(t0, y_now, impl.ydot);
+  auto closeInterval = [&](double tk, const Vector& yk, const Vector& dk) {
+    if (!pending.active()) return;
+    if (pending.missedByHermite(tk, yk, dk, impl.relative_tolerance, impl.absolute_tolerance))
+      pending.flush([&](double ti, const Vector& yi, const Eigen::Ref<const Vector>& di) {
+        system.onStep(ti, yi, false);
+        knots.keep(ti, yi, di);
+      });
+    pending.setOpeningKnot(tk, yk, dk);
+  };
   // Steps end on the grid times only if asked (inputs that change law there); otherwise
   // the grid values come from CVODES' interpolant, projected onto the manifold.
   size_t next = 0;
@@ -584,21 +657,26 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       y_grid = view(run.dky);
       if (system.hasProjection() && !system.project(tg, y_grid))
         return fail("the interpolated solution cannot be projected at t = " + std::to_string(tg));
-      system.onStep(tg, y_grid, true);
       if (record) {
         CVodeGetDky(run.mem, tg, 1, run.dky);
-        knots.keep(tg, y_grid, view(run.dky));
+        closeInterval(tg, y_grid, view(run.dky));
       }
+      system.onStep(tg, y_grid, true);
+      if (record) knots.keep(tg, y_grid, view(run.dky));
     }
     y_now = view(run.y);
     const bool on_grid = std::abs(t - stops[next]) <= eps;
     if (on_grid) t = stops[next];
     if (on_grid || settings.report_every_step) {
-      system.onStep(t, y_now, on_grid);
       if (record) {
         CVodeGetDky(run.mem, t, 1, run.dky);
-        knots.keep(t, y_now, view(run.dky));
+        closeInterval(t, y_now, view(run.dky));
       }
+      system.onStep(t, y_now, on_grid);
+      if (record) knots.keep(t, y_now, view(run.dky));
+    } else if (pending.active()) {  // held with the step's derivative (its interpolant is gone later)
+      CVodeGetDky(run.mem, t, 1, run.dky);
+      pending.add(t, y_now, view(run.dky));
     }
     out.time_reached = t;
     if (on_grid) {
@@ -618,8 +696,10 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     long nje = 0, nni = 0;
     CVodeGetNumJacEvals(run.mem, &nje);
     CVodeGetNumNonlinSolvIters(run.mem, &nni);
-    std::fprintf(stderr, "integrate n=%d [%g -> %g]: steps %ld rhs %ld jac %ld newton %ld  %.4f s\n", n, t0, t1, out.steps,
+    std::fprintf(stderr, "integrate n=%d [%g -> %g]: steps %ld rhs %ld jac %ld newton %ld  %.4f s", n, t0, t1, out.steps,
                  impl.rhs_evaluations, nje, nni, std::chrono::duration<double>(std::chrono::steady_clock::now() - clock_start).count());
+    if (pending.active()) std::fprintf(stderr, "  (refinement: %ld of %ld step ends kept)", pending.kept(), pending.held());
+    std::fprintf(stderr, "\n");
   }
   return out;
 }

@@ -693,6 +693,7 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   DescentState state(local, gains);
   settings.blow_up_bound = options.state_integration.blow_up_bound;
   settings.report_every_step = options.state_integration.report_every_step;
+  settings.record_refinement = options.state_integration.record_refinement;
   const long riccati_steps = out.riccati_steps;
   run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
   out = outcomeOf(run, "descent direction");

@@ -45,8 +45,10 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"stiff", setter(s.stiff)},
             {"explicit_runge_kutta", setter(s.explicit_runge_kutta)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},
-            {"report_every_step", setter(s.report_every_step)}},
+            {"report_every_step", setter(s.report_every_step)},
+            {"record_refinement", setter(s.record_refinement)}},
            where);
+  if (!(s.record_refinement >= 0)) throw MorphError(where + ".record_refinement: must be >= 0 (0: off)");
 }
 }  // namespace
 

@@ -67,6 +67,13 @@ struct IntegratorSettings {
   /// history spans every change. The projection, if any, is applied at the grid times
   /// (with steps ending there; else at every step end), the integration restarting from it.
   bool explicit_runge_kutta = false;
+  /// > 0, with grid storage (report_every_step false; BDF/Adams only): the step ends
+  /// inside a grid interval are recorded (and shown to onStep) as well when the cubic
+  /// Hermite through the interval's two grid knots misses one of them by more than this
+  /// multiple of the integration tolerance (weighted RMS over the components, as in the
+  /// error test). The record then carries the solution to about that accuracy where the
+  /// grid alone cannot (fast features); smooth stretches stay at the grid. 0: off.
+  double record_refinement = 0.0;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };

@@ -80,12 +80,19 @@ struct SolverOptions {
   /// cost), and of the linear-quadratic solves (Riccati, costate, descent direction).
   /// (A trial projection over its step budget counts as failed.)
   /// The trajectories (iterates, descent directions) are stored at the grid's
-  /// resolution; the Riccati solutions at every step (their terminal boundary layers).
+  /// resolution, refined with the integrator's own step ends in the grid intervals whose
+  /// cubic Hermite misses the solution by more than 3x the tolerance (record_refinement;
+  /// it also applies to the descent direction's pass): a record that only interpolates
+  /// the grid puts a floor under Dh.zeta on motion with features between the samples
+  /// (the waving motion with 0.01 rad of noise, smoothed at 5 Hz: `line_search_failed`
+  /// at |Dh.zeta| 7e-5 h without; converged in 12 iterations with). The arm's waving
+  /// morph keeps 1 to 25 % of the step ends of a pass (+4 % instructions, the same 12
+  /// iterations). The Riccati solutions are kept at every step (their terminal layers).
   /// Projection steps up to 50 ms: at 10 ms (the grid) most of the arm's early steps sat
   /// at the limit (1.3 % more instructions; the same iterations and cost to 3e-7; the
   /// puppet's 0.25 s window -1 %). The LQ solves keep 10 ms: at 50 ms a 2 s arm morph at
   /// a tolerance past the cost's resolution ended in a failed search, not converged.
-  IntegratorSettings state_integration{1e-6, 1e-10, 0.05, 20000, 1e4, true, false, false};
+  IntegratorSettings state_integration{1e-6, 1e-10, 0.05, 20000, 1e4, true, false, false, 0, 1.0, false, 3.0};
   /// The line-search trial at step gamma integrates at the relative tolerance
   ///   clamp(trial_tolerance_factor gamma |Dh.zeta| / h, state rtol, loosest_trial_tolerance):
   /// far from the optimum a trial's cost need only resolve a decrease of a sizeable
