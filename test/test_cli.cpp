@@ -135,6 +135,35 @@ INSTANTIATE_TEST_SUITE_P(
         BadInput{"NoTimeColumn", "t,shoulder,elbow\n0,0,0.5\n0.1,0,0.5\n", "source.csv:1|'time'"}),
     [](const ::testing::TestParamInfo<BadInput>& info) { return info.param.name; });
 
+TEST(Cli, AStallOnAnUnsmoothedSourceSuggestsSmoothing) {
+  // A 0.8 rad jump of the shoulder, unsmoothed: the morph stalls (exit 3, files written)
+  // and the report's message points at source_smoothing_hz.
+  TempDir dir;
+  std::string csv = "time,shoulder,elbow\n";
+  for (int k = 0; k <= 300; ++k) csv += std::to_string(0.01 * k) + "," + (k < 100 ? "0" : "0.8") + ",0.5\n";
+  const std::string src = dir.file("jump.csv", csv), report = dir.file("report.json");
+  const CliRun run = morph("--model paper_arm --source " + src + " --report " + report + " --quiet");
+  ASSERT_EQ(run.exit_code, 3) << run.output;
+  const std::string json = readFile(report);
+  EXPECT_NE(json.find("source_smoothing_hz"), std::string::npos) << json.substr(0, 600);
+}
+
+TEST(MorphJob, TheSmoothingHintIsGivenOnlyForStallsOnUnsmoothedSources) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  SolverResult result;
+  for (SolverStatus status : {SolverStatus::kLineSearchFailed, SolverStatus::kIterationLimit}) {
+    result.status = status;
+    EXPECT_NE(unsmoothedSourceHint(config, result).find("source_smoothing_hz"), std::string::npos);
+  }
+  for (SolverStatus status : {SolverStatus::kConverged, SolverStatus::kCancelled, SolverStatus::kFailed}) {
+    result.status = status;
+    EXPECT_EQ(unsmoothedSourceHint(config, result), "");
+  }
+  config.source_smoothing_hz = 5.0;
+  result.status = SolverStatus::kLineSearchFailed;
+  EXPECT_EQ(unsmoothedSourceHint(config, result), "");
+}
+
 TEST(Cli, UnknownModelIsNamed) {
   const CliRun run = morph("--model paper_leg --source " + testing::packagePath("data/waving-arm.csv"));
   EXPECT_EQ(run.exit_code, 2);

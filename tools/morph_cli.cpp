@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
                      r.iteration, r.cost, r.descent, toString(r.method), r.step, r.elapsed_s, r.linearization_s,
                      r.regulator_s, r.direction_s, r.line_search_s, r.note.empty() ? "" : "  note: ", r.note.c_str());
       };
-    const SolverResult result = solver.solve(initial, progress);
+    SolverResult result = solver.solve(initial, progress);
+    result.message += unsmoothedSourceHint(config, result);
     if (result.status == SolverStatus::kFailed && result.history.empty())
       throw MorphError("the morph failed: " + result.message);
     const SampledResult samples = sampleResult(problem, result.trajectory);

@@ -212,6 +212,13 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
   return readSource(path, config_path, start, duration).motion;
 }
 
+std::string unsmoothedSourceHint(const MorphConfig& config, const SolverResult& result) {
+  const bool stalled = result.status == SolverStatus::kLineSearchFailed || result.status == SolverStatus::kIterationLimit;
+  if (!stalled || config.source_smoothing_hz > 0) return {};
+  return " (the source is not smoothed: if it is noisy, e.g. motion capture, set source_smoothing_hz in the "
+         "config, e.g. 5)";
+}
+
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
   const Model& model = *config.model;
   const Matrix configurations =

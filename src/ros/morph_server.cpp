@@ -186,8 +186,9 @@ void MorphServer::run(Job& job) {
   ProntoSolver solver(job.problem, job.config.options);
   const TrajectoryPair initial = constantTrajectory(job.problem.start_time, job.problem.end_time,
                                                     job.problem.initial_state, Vector::Zero(model.numInput()));
-  const SolverResult result =
+  SolverResult result =
       solver.solve(initial, [&goal](const IterationReport& r) { goal.publishFeedback(createFeedbackMsg(r)); }, &stop_);
+  result.message += unsmoothedSourceHint(job.config, result);
   if (result.trajectory.x.empty()) {
     const std::string text = "no admissible trajectory: " + result.message;
     goal.setAborted(outcome(MorphResult::OPTIMIZER_FAILED, text), text);

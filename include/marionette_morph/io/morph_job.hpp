@@ -64,6 +64,11 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
 /// trajectory from the map, weights, the rest state as initial state.
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion);
 
+/// Advice appended to the message of a solve that stalled (`line_search_failed`) or hit
+/// the iteration limit on a source the config does not smooth: noise that the desired
+/// string accelerations amplify is a common cause. Empty otherwise.
+std::string unsmoothedSourceHint(const MorphConfig& config, const SolverResult& result);
+
 /// The result at fixed-rate samples (the problem grid).
 struct SampledResult {
   std::vector<double> times;
