@@ -80,7 +80,8 @@ TEST(Cli, WavingMorphWritesResultReportAndPlots) {
   EXPECT_EQ(rows, 1001);  // 100 Hz over 10 s
   const std::string json = readFile(report);
   for (const char* key : {"\"iterations\"", "\"converged\": true", "\"final_cost\"", "\"wall_time_s\"", "\"history\"",
-                          "\"method\": \"newton\"", "\"method\": \"steepest\"", "\"descent\"", "\"step\""})
+                          "\"method\": \"newton\"", "\"method\": \"steepest\"", "\"descent\"", "\"step\"",
+                          "\"min_leverage\"", "\"min_leverage_time_s\""})
     EXPECT_NE(json.find(key), std::string::npos) << key;
   for (const char* png : {"joints_inputs.png", "cost.png", "frames.png"}) {
     struct stat st;

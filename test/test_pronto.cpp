@@ -157,6 +157,27 @@ TEST_F(WavingResult, TrialsAreLooseFarOutAndTightAtTheOptimumWithTheSameResult) 
 
 TEST_F(WavingResult, LoopClosureStaysAtRoundOff) { EXPECT_LT(samples_->max_loop_residual, 1e-9); }
 
+TEST(Report, StringLeverageIsTheLoopClosuresGradientInTheJoints) {
+  // The arm held still with its string vertical above the tip: |d phi / d q_dyn| =
+  // sqrt(2) l2 sin(elbow) at shoulder 0; near the straight arm it vanishes.
+  WavingMorph w;
+  const double l1 = 0.15, l2 = 0.15, h = 0.45;
+  for (const double elbow : {0.5, 0.01}) {
+    Vector x = Vector::Zero(8);
+    x << 0.0, elbow, l2 * std::sin(elbow), h + l1 + l2 * std::cos(elbow), 0, 0, 0, 0;
+    const TrajectoryPair still = constantTrajectory(w.problem.start_time, w.problem.end_time, x, Vector::Zero(2));
+    const SampledResult s = sampleResult(w.problem, still);
+    ASSERT_EQ(s.min_string_leverage.size(), 1);
+    EXPECT_NEAR(s.min_string_leverage[0], std::sqrt(2.0) * l2 * std::sin(elbow), 1e-9) << "elbow " << elbow;
+  }
+}
+
+TEST_F(WavingResult, TheWavingStringKeepsItsLeverage) {
+  // Its least leverage is the rest pose's (elbow 0.5, at the start), far from zero.
+  EXPECT_NEAR(samples_->min_string_leverage[0], std::sqrt(2.0) * 0.15 * std::sin(0.5), 1e-6);
+  EXPECT_NEAR(samples_->min_string_leverage_time[0], 0.0, 1e-9);
+}
+
 TEST_F(WavingResult, ReintegratingBetweenSamplesLandsOnTheNextSample) {
   const Model& m = *waving_->problem.model;
   CvodesIntegrator integrator;

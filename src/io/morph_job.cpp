@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <dirent.h>
 
@@ -260,6 +261,8 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
   s.off_track_threshold = off_track_threshold;
   s.off_track_intervals.resize(model.numDynamic());
   s.max_position_error = Vector::Zero(nq);
+  s.min_string_leverage = Vector::Constant(ns, std::numeric_limits<double>::infinity());
+  s.min_string_leverage_time = Vector::Zero(ns);
   ModelData data(model);
   Vector x(nx), u(nu), xd(nx), ud(nu), qdd(nq);
   Vector squared = Vector::Zero(nq);
@@ -283,8 +286,14 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
     for (int i = 0; i < model.numDynamic(); ++i)
       if (error[i] > off_track_threshold) markSample(s.off_track_intervals[i], problem.grid, k);
     if (ns > 0) s.max_loop_residual = std::max(s.max_loop_residual, constraintResidual(model, x.head(nq)).lpNorm<Eigen::Infinity>());
-    for (int j = 0; j < ns; ++j)
+    for (int j = 0; j < ns; ++j) {
       if (data.tension[j] < 0.0) markSample(s.pushing_intervals[j], problem.grid, k);
+      const double leverage = data.constraint_jacobian.row(j).head(model.numDynamic()).norm();
+      if (leverage < s.min_string_leverage[j]) {
+        s.min_string_leverage[j] = leverage;
+        s.min_string_leverage_time[j] = t;
+      }
+    }
   }
   s.rms_position_error = (squared / n).cwiseSqrt();
   return s;

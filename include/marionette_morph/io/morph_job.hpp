@@ -85,6 +85,12 @@ struct SampledResult {
   double max_loop_residual = 0.0;            ///< max |phi| over samples (m)
   /// Sample intervals [first, last] (seconds) where a string would have to push.
   std::vector<std::vector<std::pair<double, double>>> pushing_intervals;  // per string
+  /// Per string, the least leverage over the samples and when: the norm of its loop
+  /// closure's gradient in the joint variables, |d phi / d q_dyn| (m per rad; m per m for
+  /// prismatic joints), the work its tension does per unit of joint motion. Near zero
+  /// the string cannot act on the joints (the loop closure is singular there: e.g. the
+  /// arm straight, with the string along it), and its tension can run away.
+  Vector min_string_leverage, min_string_leverage_time;
 };
 SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& trajectory,
                            double off_track_threshold = 0.1);
