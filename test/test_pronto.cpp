@@ -523,6 +523,25 @@ TEST(Solver, AnIterateCostedByALooseTrialIsReEvaluatedNotTakenForTheCostsResolut
   EXPECT_LE(r.iterations, 15);
 }
 
+TEST(Solver, TheWavingMotionSampledAt200HzConvergesToo) {
+  // test/data/waving-arm-200hz.csv: the paper's formula at 200 Hz instead of the file's
+  // 100 Hz (written by Python, as a user's file would be). On it an iterate costed by a
+  // looser trial sat 8e-6 below its accurate cost, which swallowed the last Newton step's
+  // actual decrease: no step passed, and the solve ended line_search_failed at |Dh.zeta|
+  // 4e-6 h, until a failed search with a loose iterate re-evaluated it too (measured:
+  // this test failed before; the case depends on the input's last digits).
+  const SourceMotion motion = readSourceCsv(testing::packagePath("test/data/waving-arm-200hz.csv"));
+  ASSERT_EQ(motion.times.size(), 2001u);
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const MorphProblem problem = buildMorphProblem(config, motion);
+  const SolverResult r = ProntoSolver(problem, config.options)
+                             .solve(constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
+                                                       Vector::Zero(2)));
+  EXPECT_TRUE(r.converged()) << r.message;
+  EXPECT_LE(r.iterations, 15);
+  EXPECT_NEAR(r.continuous_cost, 39.6862, 1e-3);
+}
+
 TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIteration) {
   // The waving morph at a tolerance of 1e-8 of the cost: after iteration 11 the quadratic
   // model predicts |Dh.zeta| 5e-9 (below a tenth of the tolerance, 4e-7), the steepest

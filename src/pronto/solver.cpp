@@ -465,17 +465,19 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // The iterate's cost from a trial looser than the state tolerance can sit below its
     // true value by more than the next step's decrease (seen: 1e-3 below the optimum's
     // cost, the next Newton step promising 1.4e-4): no step then passes, and the gap
-    // alone would read as the cost's resolution. The iterate re-projected at the state
+    // would read as the cost's resolution, or (a smaller gap that still swallows the
+    // step's actual decrease: the waving motion sampled at 200 Hz, 3e-5 below, the full
+    // Newton step's 1.6e-5) as a failed search. The iterate re-projected at the state
     // tolerance replaces it (it is admissible, and its cost is the accurate one) and the
     // iteration is repeated, once per such iterate; a resolution the last trial's own
     // deviation (from the local model about the accurate cost) shows stays a convergence.
     const bool tight_iterate = iterate_tolerance <= options_.state_integration.relative_tolerance;
-    if (!accepted && resolution >= 0.5 * std::abs(direction.descent) && !tight_iterate && base_projection &&
+    if (!accepted && !tight_iterate && base_projection &&
         trial_deviation(base_projection->cost) < 0.5 * std::abs(direction.descent)) {
       char text[300];
       std::snprintf(text, sizeof text,
                     "the iterate re-evaluated: its cost %.10g came from a trial at relative tolerance %.2g, at the "
-                    "state tolerance it is %.10g, more than the step's promised decrease: the iteration again",
+                    "state tolerance it is %.10g, and no step passed against it: the iteration again",
                     result.cost, iterate_tolerance, base_projection->cost);
       retry_note = carried_note.empty() ? text : carried_note + "; " + text;
       linearized.reset();  // it refers to the iterate being replaced
