@@ -86,7 +86,7 @@ struct SolverOptions {
   /// the grid puts a floor under Dh.zeta on motion with features between the samples
   /// (the waving motion with 0.01 rad of noise, smoothed at 5 Hz: `line_search_failed`
   /// at |Dh.zeta| 7e-5 h without; converged in 12 iterations with). The arm's waving
-  /// morph keeps 1 to 25 % of the step ends of a pass (+4 % instructions, the same 12
+  /// morph keeps 0 to 31 % of the step ends of a pass (+4.7 % instructions, the same 12
   /// iterations). The Riccati solutions are kept at every step (their terminal layers).
   /// Projection steps up to 50 ms: at 10 ms (the grid) most of the arm's early steps sat
   /// at the limit (1.3 % more instructions; the same iterations and cost to 3e-7; the
