@@ -90,6 +90,35 @@ TEST(DesiredTrajectory, AnySampleRateGivesTheSameMotion) {
   EXPECT_EQ(coarse.grid.size(), 1001u);  // results at 100 Hz whatever the source rate
 }
 
+TEST(DesiredTrajectory, TimesRoundedToMicrosecondsDoNotRoughenTheDesiredInputs) {
+  // The waving motion at 120 Hz with its times rounded to 1 us, as a CSV with six
+  // decimals has them: the spline's second derivative would turn that rounding into
+  // ~1e-3 m/s^2 of desired string acceleration; the uniform times it rounds are used.
+  const MorphConfig config = loadMorphConfig("paper_arm");
+  const SourceMotion exact = waving(120.0);
+  SourceMotion rounded = exact;
+  for (double& t : rounded.times) t = std::round(t * 1e6) / 1e6;
+  const MorphProblem a = buildMorphProblem(config, exact), b = buildMorphProblem(config, rounded);
+  Vector xa(8), xb(8), ua(2), ub(2);
+  double worst = 0.0;
+  for (double t = 0.0; t <= 10.0; t += 0.001) {
+    a.desired->evaluate(t, xa, ua);
+    b.desired->evaluate(t, xb, ub);
+    worst = std::max(worst, (ua - ub).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 1e-9);
+  // As given: sampling irregular beyond rounding (a tenth of the spacing), and times
+  // already uniform to round-off (the shipped file's decimals).
+  std::vector<double> irregular = exact.times;
+  for (size_t k = 1; k + 1 < irregular.size(); k += 2) irregular[k] += 0.1 / 120.0;
+  EXPECT_EQ(unroundedSampleTimes(irregular), irregular);
+  const SourceMotion file = readSourceCsv(testing::packagePath("data/waving-arm.csv"));
+  EXPECT_EQ(unroundedSampleTimes(file.times), file.times);
+  // Rounded times come back uniform.
+  const std::vector<double> restored = unroundedSampleTimes(rounded.times);
+  for (size_t k = 0; k < restored.size(); ++k) ASSERT_NEAR(restored[k], k / 120.0, 1e-12) << k;
+}
+
 TEST(Smoothing, KeepsSlowMotionAndLinesRemovesFastNoise) {
   // 120 Hz, as the CMU recordings; a second copy with uneven sampling (dropped-frame
   // jitter) for the line, which local-linear smoothing keeps exactly, ends included.

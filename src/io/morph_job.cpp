@@ -220,8 +220,10 @@ std::string unsmoothedSourceHint(const MorphConfig& config, const SolverResult& 
          "config, e.g. 5)";
 }
 
-MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion) {
+MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& recorded) {
   const Model& model = *config.model;
+  SourceMotion motion = recorded;
+  motion.times = unroundedSampleTimes(recorded.times);
   const Matrix configurations =
       mapConfigurations(model, config.map, config.source_smoothing_hz > 0 ? smoothSourceMotion(motion, config.source_smoothing_hz) : motion);
   MorphProblem problem;

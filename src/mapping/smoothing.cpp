@@ -1,5 +1,6 @@
 #include "marionette_morph/mapping/smoothing.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -37,6 +38,21 @@ SourceMotion smoothSourceMotion(const SourceMotion& motion, double cutoff_hz) {
   SourceMotion smoothed = motion;
   smoothed.positions = smoothSamples(motion.times, motion.positions, cutoff_hz);
   return smoothed;
+}
+
+std::vector<double> unroundedSampleTimes(const std::vector<double>& times) {
+  const size_t n = times.size();
+  if (n < 3) return times;
+  const double t0 = times.front(), spacing = (times.back() - t0) / static_cast<double>(n - 1);
+  if (!(spacing > 0.0)) return times;
+  std::vector<double> uniform(n);
+  double worst = 0.0;
+  for (size_t k = 0; k < n; ++k) {
+    uniform[k] = k + 1 == n ? times.back() : t0 + static_cast<double>(k) * spacing;
+    worst = std::max(worst, std::abs(times[k] - uniform[k]));
+    if (!(worst <= 1e-3 * spacing)) return times;
+  }
+  return worst <= 1e-9 * spacing ? times : uniform;  // uniform to round-off already: as given
 }
 
 }  // namespace marionette_morph

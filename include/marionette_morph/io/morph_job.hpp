@@ -61,7 +61,8 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
                               double duration = 0.0);
 
 /// The problem of morphing `motion` (its whole time span) with `config`: desired
-/// trajectory from the map, weights, the rest state as initial state.
+/// trajectory from the map (sample times unrounded: unroundedSampleTimes), weights, the
+/// rest state as initial state.
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion);
 
 /// Advice appended to the message of a solve that stalled (`line_search_failed`) or hit

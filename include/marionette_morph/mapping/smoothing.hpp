@@ -18,4 +18,13 @@ Matrix smoothSamples(const std::vector<double>& times, const Matrix& values, dou
 /// The motion with every joint smoothed (see smoothSamples).
 SourceMotion smoothSourceMotion(const SourceMotion& motion, double cutoff_hz);
 
+/// Sample times of a uniformly sampled source whose timestamps were rounded (a CSV's
+/// microseconds, say): t0 + k (tN - t0) / N when every sample lies within 1e-3 of the
+/// spacing of that, else the times unchanged (truly irregular sampling, or uniform to
+/// 1e-9 of the spacing already). Why: the
+/// desired inputs are the spline's second derivative, which turns rounding error e at
+/// spacing h into accelerations of order e q' / h^2 (a 120 Hz file at 1 us: about 1e-3
+/// of the desired string accelerations, which doubled the integrators' steps).
+std::vector<double> unroundedSampleTimes(const std::vector<double>& times);
+
 }  // namespace marionette_morph
