@@ -651,7 +651,8 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   EXPECT_TRUE(SolverOptions().output_integration.explicit_runge_kutta);  // the default
   for (const char* bad :
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
-        "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}"}) {
+        "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}",
+        "{kept_regulator_trials: 0}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");
@@ -723,7 +724,33 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
   if (r.status == SolverStatus::kLineSearchFailed) {
     EXPECT_FALSE(r.history.back().regulator_kept);
   }
+  // A kept regulator gets at most kept_regulator_trials trials (2; the search's own
+  // limit is 3 here) before the iteration is repeated with a new one.
+  const std::string phrase = "no step was accepted with the kept regulator in ";
+  for (const IterationReport& h : r.history) {
+    const size_t at = h.note.find(phrase);
+    if (at == std::string::npos) continue;
+    EXPECT_LE(std::stoi(h.note.substr(at + phrase.size())), 2) << h.note;
+  }
   EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
+}
+
+TEST(Solver, AKeptRegulatorGetsOnlyItsTrialsBeforeANewOne) {
+  // Regulators kept after every full step, and one trial for a kept one: a search that
+  // needs a second (the first Newton step is a half step here) is cut after the first and
+  // its iteration repeated with a new regulator, which then finds the step; the solve
+  // still converges to the waving optimum.
+  WavingMorph w;
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
+    options.regulator_reuse_decrease = 1e9;
+    options.kept_regulator_trials = 1;
+  });
+  int cut = 0;
+  for (const IterationReport& h : r.history)
+    cut += h.note.find("no step was accepted with the kept regulator in 1 trial:") != std::string::npos;
+  EXPECT_GE(cut, 1) << "no kept-regulator search was cut after its one trial";
+  EXPECT_TRUE(r.converged()) << r.message;
+  EXPECT_NEAR(r.continuous_cost, 39.6862, 1e-3);
 }
 
 TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {

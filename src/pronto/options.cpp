@@ -66,6 +66,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"regulator_input_scale", setter(o.regulator_input_scale)},
             {"regulator_lead_time", setter(o.regulator_lead_time)},
             {"regulator_reuse_decrease", setter(o.regulator_reuse_decrease)},
+            {"kept_regulator_trials", setter(o.kept_regulator_trials)},
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
             {"riccati_bound", setter(o.riccati_bound)},
@@ -101,6 +102,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
   if (!(o.newton_start_descent > 0)) throw MorphError(where + ".newton_start_descent: must be > 0");
   if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
+  if (o.kept_regulator_trials < 1) throw MorphError(where + ".kept_regulator_trials: must be >= 1");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");
 }

@@ -401,7 +401,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     double resolution = -1.0;  // measured (>= 0) only with base_projection
     std::optional<ProjectionOutcome> base_projection;  // the iterate re-projected at the state tolerance
     const double noise_limit = std::max(1e-3 * std::abs(result.cost), 10.0 * cost_noise);
-    for (int trial = 0; trial < options_.max_line_search_trials && !accepted;) {
+    // With a kept regulator only the first kept_regulator_trials trials: a kept one that
+    // does not pass them is likelier stale than the step too long (SolverOptions).
+    const int trial_limit =
+        reuse_regulator ? std::min(options_.max_line_search_trials, options_.kept_regulator_trials)
+                        : options_.max_line_search_trials;
+    int trials_made = 0;
+    for (int trial = 0; trial < trial_limit && !accepted;) {
       if (below_noise(gamma)) {
         const Curve here{&result.trajectory.x, &result.trajectory.u};
         ProjectionOutcome base = project(problem_, here, &regulator, options_, integrator, cancel);
@@ -442,11 +448,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       accepted = first_accepted || (paired && judge(second_outcome, second_gamma, trial + 1));
       if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
       trial += paired ? 2 : 1;
+      trials_made = trial;
     }
     if (!accepted && reuse_regulator) {
       // Not judged with a kept regulator: the iteration again, with a new one.
       regulated.reset();
-      retry_note = "no step was accepted with the kept regulator: again with a new one";
+      retry_note = "no step was accepted with the kept regulator in " + std::to_string(trials_made) +
+                   (trials_made == 1 ? " trial" : " trials") + ": again with a new one";
       --iteration;
       continue;
     }

@@ -57,6 +57,12 @@ struct SolverOptions {
   /// that accepts no step with a kept regulator is repeated with a new one.
   /// 0: a new regulator every iteration.
   double regulator_reuse_decrease = 0.05;
+  /// A search with a kept regulator stops after this many trials (then the iteration is
+  /// repeated with a new one): near the optimum a kept regulator that passes no full or
+  /// half step is stale, and halving on to the cost's noise (some ten projections) cost
+  /// as much as the rest of a small morph (two random arm motions: 127k -> 82k and 113k
+  /// -> 96k forward steps at 2; the waving morph's path is the same; 1: its path moves).
+  int kept_regulator_trials = 2;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
