@@ -88,8 +88,8 @@ optimizer:
   # tight output tolerances either way.
   # The records stay at the grid (no record_refinement, the default elsewhere): on motion
   # capture the grid's Hermite misses the solution in most intervals, so refinement kept
-  # 85 % of the step ends and made the 10 s CMU window 40 s -> 52-56 s, its optimizer cost
-  # at the limit 1421.09 -> 1419.63 but the 100 Hz result 1442.94 -> 1445.31 (the 0-0.5 s
+  # 87 % of the step ends and made the 10 s CMU window 38 s -> 48 s, its optimizer cost
+  # at the limit 1421.09 -> 1418.66 but the 100 Hz result 1442.94 -> 1444.30 (the 0-0.5 s
   # window's 903 -> 925): features finer than the result's samples, chased for nothing.
   state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 0}
   # A firmer projection than the default (input weight x10): on the 10 s CMU window the

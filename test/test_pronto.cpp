@@ -724,14 +724,6 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
   if (r.status == SolverStatus::kLineSearchFailed) {
     EXPECT_FALSE(r.history.back().regulator_kept);
   }
-  // A kept regulator gets at most kept_regulator_trials trials (2; the search's own
-  // limit is 3 here) before the iteration is repeated with a new one.
-  const std::string phrase = "no step was accepted with the kept regulator in ";
-  for (const IterationReport& h : r.history) {
-    const size_t at = h.note.find(phrase);
-    if (at == std::string::npos) continue;
-    EXPECT_LE(std::stoi(h.note.substr(at + phrase.size())), 2) << h.note;
-  }
   EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
 }
 

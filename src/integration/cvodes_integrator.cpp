@@ -199,6 +199,9 @@ int projCallback(realtype t, N_Vector ycur, N_Vector corr, realtype, N_Vector, v
 
 // The error weights 1 / (rtol |y_i| + atol) in one loop (CVODES' own builds them from
 // five vector operations at every step).
+/// The error test's scale of a component of value y (its weight's reciprocal).
+double toleranceOf(double y, double rtol, double atol) { return rtol * std::abs(y) + atol; }
+
 int errorWeights(N_Vector y, N_Vector ewt, void* user) {
   const auto* impl = static_cast<const Impl*>(user);
   const long n = NV_LENGTH_S(y);
@@ -206,7 +209,7 @@ int errorWeights(N_Vector y, N_Vector ewt, void* user) {
   double* wd = NV_DATA_S(ewt);
   const double rtol = impl->relative_tolerance, atol = impl->absolute_tolerance;
   for (long i = 0; i < n; ++i) {
-    const double tolerance = rtol * std::abs(yd[i]) + atol;
+    const double tolerance = toleranceOf(yd[i], rtol, atol);
     if (!(tolerance > 0.0)) return -1;  // as CVODES' own: a zero (or NaN) tolerance
     wd[i] = 1.0 / tolerance;
   }
@@ -334,13 +337,11 @@ class RefinementBuffer {
   bool missedByHermite(double t1, const Vector& y1, const Vector& d1, double rtol, double atol) {
     const double h = t1 - t0_;
     for (size_t i = 0; i < t_.size(); ++i) {
-      const double s = (t_[i] - t0_) / h, s2 = s * s, s3 = s2 * s;
-      const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
-      hermite_ = h00 * y0_ + (h10 * h) * d0_ + h01 * y1 + (h11 * h) * d1;
+      cubicHermite((t_[i] - t0_) / h, h, y0_, d0_, y1, d1, hermite_);
       const Eigen::Map<const Vector> yi(y_.data() + i * n_, n_);
       double sum = 0.0;
       for (int j = 0; j < n_; ++j) {
-        const double e = (hermite_[j] - yi[j]) / (rtol * std::abs(yi[j]) + atol);
+        const double e = (hermite_[j] - yi[j]) / toleranceOf(yi[j], rtol, atol);
         sum += e * e;
       }
       if (!(std::sqrt(sum / n_) <= factor_)) return true;

@@ -70,9 +70,7 @@ void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y) const {
     y = (1.0 - s) * knotValue(k) + s * knotValue(k + 1);
     return;
   }
-  const double s2 = s * s, s3 = s2 * s;
-  const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
-  y = h00 * knotValue(k) + (h10 * h) * knotDerivative(k) + h01 * knotValue(k + 1) + (h11 * h) * knotDerivative(k + 1);
+  cubicHermite(s, h, knotValue(k), knotDerivative(k), knotValue(k + 1), knotDerivative(k + 1), y);
 }
 
 void DenseTrajectory::evaluate(double t, Eigen::Ref<Vector> y, Eigen::Ref<Vector> ydot) const {

@@ -146,11 +146,9 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
     j << (k ? "," : "") << "\n    {\"name\": " << jsonString(model.stringNames()[k])
       << ", \"min_tension_n\": " << jsonNumber(s.tensions.col(k).minCoeff())
       << ", \"max_tension_n\": " << jsonNumber(s.tensions.col(k).maxCoeff())
-      << ", \"pushing_intervals_s\": " << jsonIntervals(s.pushing_intervals[k]);
-    if (k < s.min_string_leverage.size())  // not in a result read back from a message
-      j << ", \"min_leverage\": " << jsonNumber(s.min_string_leverage[k])
-        << ", \"min_leverage_time_s\": " << jsonNumber(s.min_string_leverage_time[k]);
-    j << "}";
+      << ", \"pushing_intervals_s\": " << jsonIntervals(s.pushing_intervals[k])
+      << ", \"min_leverage\": " << jsonNumber(s.min_string_leverage[k])
+      << ", \"min_leverage_time_s\": " << jsonNumber(s.min_string_leverage_time[k]) << "}";
   }
   j << "\n  ],\n  \"history\": [";
   for (size_t i = 0; i < r.history.size(); ++i) {

@@ -406,8 +406,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     const int trial_limit =
         reuse_regulator ? std::min(options_.max_line_search_trials, options_.kept_regulator_trials)
                         : options_.max_line_search_trials;
-    int trials_made = 0;
-    for (int trial = 0; trial < trial_limit && !accepted;) {
+    int trial = 0;  // trials made
+    while (trial < trial_limit && !accepted) {
       if (below_noise(gamma)) {
         const Curve here{&result.trajectory.x, &result.trajectory.u};
         ProjectionOutcome base = project(problem_, here, &regulator, options_, integrator, cancel);
@@ -421,7 +421,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         }
         break;
       }
-      const bool paired = copies && trial + 1 < options_.max_line_search_trials;
+      const bool paired = copies && trial + 1 < trial_limit;
       const double second_gamma = gamma * options_.armijo_beta;
       std::atomic<bool> stop_second{false};
       std::future<ProjectionOutcome> second;
@@ -448,13 +448,12 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       accepted = first_accepted || (paired && judge(second_outcome, second_gamma, trial + 1));
       if (!accepted) gamma = paired ? second_gamma * options_.armijo_beta : second_gamma;
       trial += paired ? 2 : 1;
-      trials_made = trial;
     }
     if (!accepted && reuse_regulator) {
       // Not judged with a kept regulator: the iteration again, with a new one.
       regulated.reset();
-      retry_note = "no step was accepted with the kept regulator in " + std::to_string(trials_made) +
-                   (trials_made == 1 ? " trial" : " trials") + ": again with a new one";
+      retry_note = "no step was accepted with the kept regulator in " + std::to_string(trial) +
+                   (trial == 1 ? " trial" : " trials") + ": again with a new one";
       --iteration;
       continue;
     }

@@ -57,6 +57,16 @@ class DenseTrajectory {
   mutable int last_segment_ = 0;  // cache for monotone queries (not thread-shared)
 };
 
+/// The cubic Hermite through (y0, d0) at the start and (y1, d1) at the end of a segment
+/// of length h, at the fraction s in [0, 1] of it.
+template <class Out>
+inline void cubicHermite(double s, double h, const Eigen::Ref<const Vector>& y0, const Eigen::Ref<const Vector>& d0,
+                         const Eigen::Ref<const Vector>& y1, const Eigen::Ref<const Vector>& d1, Out&& out) {
+  const double s2 = s * s, s3 = s2 * s;
+  const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2, h11 = s3 - s2;
+  out = h00 * y0 + (h10 * h) * d0 + h01 * y1 + (h11 * h) * d1;
+}
+
 /// Reverses the order of consecutive blocks of `block` values (knots recorded, knot
 /// after knot, by a backward pass).
 void reverseBlocks(std::vector<double>& values, size_t block);

@@ -98,7 +98,11 @@ struct SolverOptions {
   /// at the limit (1.3 % more instructions; the same iterations and cost to 3e-7; the
   /// puppet's 0.25 s window -1 %). The LQ solves keep 10 ms: at 50 ms a 2 s arm morph at
   /// a tolerance past the cost's resolution ended in a failed search, not converged.
-  IntegratorSettings state_integration{1e-6, 1e-10, 0.05, 20000, 1e4, true, false, false, 0, 1.0, false, 3.0};
+  IntegratorSettings state_integration = [] {
+    IntegratorSettings s{1e-6, 1e-10, 0.05, 20000, 1e4, true, false, false};
+    s.record_refinement = 3.0;
+    return s;
+  }();
   /// The line-search trial at step gamma integrates at the relative tolerance
   ///   clamp(trial_tolerance_factor gamma |Dh.zeta| / h, state rtol, loosest_trial_tolerance):
   /// far from the optimum a trial's cost need only resolve a decrease of a sizeable
