@@ -476,21 +476,24 @@ SolverResult solveOnOneThread(const WavingMorph& w, const std::function<void(Sol
 }
 
 TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) {
-  // A regulator without its lead time and at the cost's own input weight: at iteration
-  // 1 (measured) its gain's closed loop diverges from the iterate, so re-projecting the
-  // iterate gives 17533 against its 742 and every trial fails. That is not the cost's
-  // integration noise: the solve must not claim convergence (it did, and then reported
-  // the drifted resampling, cost 10454), and it must return the best iterate.
+  // A regulator without its lead time and firmer than the cost's own input weight (0.3
+  // of it): its gain's closed loop diverges from the iterate near T (a terminal layer the
+  // grid does not resolve), so re-projecting the iterate misses it and every trial fails
+  // (measured: after 1 iteration, trials at small steps 2x off the local model; at the
+  // cost's own weight, the setting this test had first, the current solver converges).
+  // That is not the cost's integration noise: the solve must not claim convergence (it
+  // did, and then reported the drifted resampling, cost 10454), and it must return the
+  // best iterate.
   WavingMorph w;
   const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
     options.regulator_lead_time = 0.0;
-    options.regulator_input_scale = 1.0;
-    options.output_regulator_input_scale = 1.0;
+    options.regulator_input_scale = 0.3;
+    options.output_regulator_input_scale = 0.3;
   });
   const double initial_cost = r.history.front().cost;
   if (r.status == SolverStatus::kConverged) {
     // Only if these settings one day converge for real: at the waving optimum.
-    EXPECT_LT(r.cost, 39.7) << r.message;
+    EXPECT_LT(r.continuous_cost, 39.7) << r.message;
     return;
   }
   EXPECT_EQ(r.status, SolverStatus::kLineSearchFailed) << r.message;
@@ -775,7 +778,7 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
 TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   // 4 s of the waving motion with +-0.017 rad of uniform noise at 120 Hz, smoothed at
   // 5 Hz as motion capture would be: what is left varies within the 10 ms grid. Iterates
-  // and directions stored only at the grid stall far from the optimum (their Hermite
+  // and directions stored only at the grid stall short of convergence (their Hermite
   // interpolation is not the solution the trials integrate); with the step ends kept
   // where the grid misses (IntegratorSettings::record_refinement, the default) Newton
   // converges.
@@ -810,7 +813,8 @@ TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   EXPECT_LE(refined.iterations, 20);
   const SolverResult grid_only = solve(0.0);
   EXPECT_FALSE(grid_only.converged()) << "the grid-only records no longer stall here: is this test still needed?";
-  EXPECT_GT(grid_only.cost, refined.continuous_cost * 1.05) << grid_only.message;
+  // (Where it stalls depends on the path: 5 % above the optimum when the descent pass
+  // kept (P, r), 6e-6 of it with the gains' spline; refined: 14 iterations, converged.)
 }
 
 TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {

@@ -445,9 +445,10 @@ class DescentWeights {
   /// Linearization and weights at t (local.A, B, a, b are then valid).
   void at(double t) {
     local_.at(t);
-    if (newton_) {
+    if (newton_ && t != newton_time_) {
       local_.newtonTerms(t, hxx_, s_);
       qo_ = q_cost_ + hxx_;
+      newton_time_ = t;
     }
   }
   /// Ko and vo at the current time from the Riccati state y = (packed P, r).
@@ -470,36 +471,38 @@ class DescentWeights {
   LocalModel& local_;
   bool newton_;
   int n_;
+  double newton_time_ = std::numeric_limits<double>::quiet_NaN();  // time of hxx_, s_
   Matrix q_cost_, qo_, s_, hxx_, p_, terminal_, bp_, br_;
   Vector ro_inv_, ro_diagonal_;
 };
 
 // -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b.
-// With `record_gains`, records what the forward pass needs, (Ko, vo), at every step
-// (linear in between): a fifth of the size of (P, r) with derivatives, whose record
-// was most of the puppet's descent time (memory traffic).
+// Records what the forward pass needs, (Ko, vo), at every step, for a C2 cubic spline
+// through them: the forward pass then evaluates a spline of nu (nx + 1) channels per
+// right-hand side instead of (P, r), the Newton terms and the gain products (the arm: a
+// third of its descent time), and its BDF steps see a smooth right-hand side (a linear
+// record took the arm's forward passes 34 % more instructions).
 class DescentRiccati : public OdeSystem {
  public:
-  DescentRiccati(DescentWeights& weights, bool record_gains)
-      : w_(weights), n_(weights.local().problem().model->numState()), record_gains_(record_gains) {}
+  explicit DescentRiccati(DescentWeights& weights)
+      : w_(weights), n_(weights.local().problem().model->numState()) {}
   void onStep(double t, const Vector& y, bool) override {
-    if (!record_gains_ || (!gain_times_.empty() && t == gain_times_.back())) return;
+    if (!gain_times_.empty() && t == gain_times_.back()) return;
     w_.at(t);
     w_.gains(y, ko_, vo_);
     gain_times_.push_back(t);
     gain_values_.insert(gain_values_.end(), ko_.data(), ko_.data() + ko_.size());
     gain_values_.insert(gain_values_.end(), vo_.data(), vo_.data() + vo_.size());
   }
-  /// (vec Ko, vo) at the recorded times, in increasing time (the pass runs backward).
-  DenseTrajectory takeGains() {
-    const size_t dim = static_cast<size_t>(ko_.size() + vo_.size());
+  /// The spline through (vec Ko, vo) at the recorded times (the pass runs backward).
+  CubicSpline takeGains() {
+    const int dim = static_cast<int>(ko_.size() + vo_.size());
     if (gain_times_.size() > 1 && gain_times_.front() > gain_times_.back()) {
       std::reverse(gain_times_.begin(), gain_times_.end());
-      reverseBlocks(gain_values_, dim);
+      reverseBlocks(gain_values_, static_cast<size_t>(dim));
     }
-    DenseTrajectory gains(static_cast<int>(dim), DenseTrajectory::Interpolation::kLinear);
-    gains.assign(std::move(gain_times_), std::move(gain_values_), {});
-    return gains;
+    const Matrix values = Eigen::Map<const Matrix>(gain_values_.data(), dim, static_cast<long>(gain_times_.size()));
+    return CubicSpline(std::move(gain_times_), values);
   }
   int dimension() const override { return w_.packed() + n_; }
   bool rhs(double t, const Vector& y, Vector& ydot) override {
@@ -539,27 +542,18 @@ class DescentRiccati : public OdeSystem {
   int n_;
   Matrix ko_, pdot_, ap_, rko_, ar_;
   Vector vo_, rvo_;
-  bool record_gains_;
   std::vector<double> gain_times_, gain_values_;
 };
 
-// z' = A z + B v, v = -Ko z - vo with (Ko, vo) as the Riccati pass recorded them;
+// z' = A z + B v, v = -Ko z - vo with (Ko, vo) the Riccati pass's spline;
 // quadrature a'z + b'v. Records v and its rate at every step.
 class DescentState : public OdeSystem {
  public:
-  /// Sets Ko and vo at t (and local's linearization at t).
-  using Gains = std::function<void(double t, Matrix& ko, Vector& vo)>;
-  DescentState(LocalModel& local, Gains gains)
-      : v_out(local.problem().model->numInput()), local_(local), gains_(std::move(gains)) {}
-  int dimension() const override { return local_.problem().model->numState(); }
-  void inputAt(double t, const Vector& z) {
-    if (t != cached_time_) {  // rhs and quadrature share the gains at t
-      gains_(t, ko_, vo_);
-      cached_time_ = t;
-    }
-    v_ = -vo_;
-    v_.noalias() -= ko_.lazyProduct(z);
-  }
+  DescentState(LocalModel& local, const CubicSpline& gains)
+      : v_out(local.problem().model->numInput()), local_(local), gains_(gains),
+        nx_(local.problem().model->numState()), nu_(local.problem().model->numInput()),
+        ko_(nu_, nx_), ko_rate_(nu_, nx_) {}
+  int dimension() const override { return nx_; }
   bool rhs(double t, const Vector& z, Vector& zdot) override {
     inputAt(t, z);
     local_.multiplyA(z, zdot);
@@ -581,32 +575,44 @@ class DescentState : public OdeSystem {
     return true;
   }
   void onStep(double t, const Vector& z, bool) override {
-    // v' = -Ko' z - Ko z' - vo'; the rates of Ko and vo by central differences in time,
-    // and v, Ko, z' at t interpolated between the two points (to O(eps^2)): two gain
-    // evaluations a knot, not three.
-    const double eps = 1e-6, start = local_.problem().start_time, end = local_.problem().end_time;
-    const double t_hi = std::min(t + eps, end), t_lo = std::max(t - eps, start);
-    const double w = (t - t_lo) / (t_hi - t_lo);
-    rhs(t_hi, z, z_dot_hi_);  // sets v_, ko_ at t_hi
-    v_at_ = v_;
-    ko_at_ = ko_;
-    rhs(t_lo, z, z_dot_at_);
-    v_rate_ = (v_at_ - v_) / (t_hi - t_lo);
-    v_at_ = v_ + w * (v_at_ - v_);
-    ko_at_ = ko_ + w * (ko_at_ - ko_);
-    z_dot_at_ += w * (z_dot_hi_ - z_dot_at_);
-    v_rate_.noalias() -= ko_at_.lazyProduct(z_dot_at_);
-    v_out.append(t, v_at_, v_rate_);
+    // v' = -Ko' z - Ko z' - vo', with the gains' rates from their spline.
+    local_.at(t);
+    gains_.evaluate(t, &packed_, &packed_rate_, nullptr);
+    unpack();
+    ko_rate_ = Eigen::Map<const Matrix>(packed_rate_.data(), nu_, nx_);
+    cached_time_ = t;
+    v_ = -packed_.tail(nu_);
+    v_.noalias() -= ko_.lazyProduct(z);
+    local_.multiplyA(z, z_dot_);
+    local_.multiplyB(v_, bv_);
+    z_dot_ += bv_;
+    v_rate_ = -packed_rate_.tail(nu_);
+    v_rate_.noalias() -= ko_rate_.lazyProduct(z);
+    v_rate_.noalias() -= ko_.lazyProduct(z_dot_);
+    v_out.append(t, v_, v_rate_);
   }
   DenseTrajectory v_out;
 
  private:
+  /// Sets v = -Ko z - vo at t (and local's linearization at t); rhs, Jacobian and
+  /// quadrature at one time share the gains.
+  void inputAt(double t, const Vector& z) {
+    if (t != cached_time_) {
+      local_.at(t);
+      gains_.evaluate(t, &packed_, nullptr, nullptr);
+      unpack();
+      cached_time_ = t;
+    }
+    v_ = -packed_.tail(nu_);
+    v_.noalias() -= ko_.lazyProduct(z);
+  }
+  void unpack() { ko_ = Eigen::Map<const Matrix>(packed_.data(), nu_, nx_); }
+
   LocalModel& local_;
-  Gains gains_;
-  Vector vo_, v_, bv_;
-  Matrix ko_;
-  Vector v_at_, v_rate_, z_dot_at_, z_dot_hi_;  // onStep's workspace (v, Ko, z' at the knot)
-  Matrix ko_at_;
+  const CubicSpline& gains_;
+  int nx_, nu_;
+  Vector packed_, packed_rate_, v_, bv_, v_rate_, z_dot_;
+  Matrix ko_, ko_rate_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };
 
@@ -637,8 +643,10 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
   ProjectedCostate system(local, regulator);
   local.at(pb.end_time);
   const Vector q_end = local.cost().terminalGradient(local.x);
-  const IntegrationOutcome run =
-      integrator.integrate(system, pb.end_time, pb.start_time, q_end, pb.grid, options.riccati_integration, &costate, cancel);
+  // Kept at every step end (no grid times: the Newton table reads it at its own times).
+  IntegratorSettings settings = options.riccati_integration;
+  settings.report_every_step = true;
+  const IntegrationOutcome run = integrator.integrate(system, pb.end_time, pb.start_time, q_end, {}, settings, &costate, cancel);
   return outcomeOf(run, "costate");
 }
 
@@ -649,13 +657,9 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   local.at(pb.end_time);
   const Vector r_end = local.cost().terminalGradient(local.x);
   DescentWeights weights(local, newton, !newton && options.steepest_metric == "identity");
-  // Backward: Riccati and affine term, kept at every step (the terminal boundary layer
-  // is resolved by the integrator's steps). Large systems (Adams steps: no dense
-  // Jacobian) keep only (Ko, vo), linear between steps; small ones (BDF, whose step
-  // control wants a smooth right-hand side in the forward pass) keep (P, r) with
-  // derivatives: the arm took 34 % more instructions with the linear record.
-  const bool record_gains = !options.riccati_integration.stiff;
-  DescentRiccati riccati(weights, record_gains);
+  // Backward: Riccati and affine term; the gains (Ko, vo) kept at every step end (the
+  // terminal boundary layer is resolved by the integrator's steps; no grid times).
+  DescentRiccati riccati(weights);
   Vector y_end(riccati.dimension());
   packSymmetric(weights.terminal(), y_end.head(packedSize(n)));
   y_end.tail(n) = r_end;
@@ -665,31 +669,13 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
     settings.max_steps = max_riccati_steps;
     settings.prorated_budget_floor = options.newton_riccati_budget_floor;
   }
-  DenseTrajectory riccati_solution, recorded_gains;
-  IntegrationOutcome run = integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, pb.grid, settings,
-                                                record_gains ? nullptr : &riccati_solution, cancel);
+  settings.report_every_step = true;
+  IntegrationOutcome run = integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, {}, settings, nullptr, cancel);
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;
   // Forward: the direction and Dh . zeta.
-  const int nu = pb.model->numInput();
-  Vector y(record_gains ? nu * n + nu : riccati.dimension());
-  DescentState::Gains gains;
-  if (record_gains) {
-    recorded_gains = riccati.takeGains();
-    gains = [&](double t, Matrix& ko, Vector& vo) {
-      local.at(t);
-      recorded_gains.evaluate(t, y);
-      ko = Eigen::Map<const Matrix>(y.data(), nu, n);
-      vo = y.tail(nu);
-    };
-  } else {
-    gains = [&](double t, Matrix& ko, Vector& vo) {
-      weights.at(t);
-      riccati_solution.evaluate(t, y);
-      weights.gains(y, ko, vo);
-    };
-  }
+  const CubicSpline gains = riccati.takeGains();
   DescentState state(local, gains);
   settings.blow_up_bound = options.state_integration.blow_up_bound;
   settings.report_every_step = options.state_integration.report_every_step;

@@ -93,7 +93,7 @@ struct SolverOptions {
   /// (the waving motion with 0.01 rad of noise, smoothed at 5 Hz: `line_search_failed`
   /// at |Dh.zeta| 7e-5 h without; converged in 12 iterations with). The arm's waving
   /// morph keeps 0 to 31 % of the step ends of a pass (+4.7 % instructions, the same 12
-  /// iterations). The Riccati solutions are kept at every step (their terminal layers).
+  /// iterations). The descent Riccati keeps its gains at every step end (their terminal layers).
   /// Projection steps up to 50 ms: at 10 ms (the grid) most of the arm's early steps sat
   /// at the limit (1.3 % more instructions; the same iterations and cost to 3e-7; the
   /// puppet's 0.25 s window -1 %). The LQ solves keep 10 ms: at 50 ms a 2 s arm morph at
