@@ -135,6 +135,58 @@ TEST(Cvodes, GridOnlyRecordsAndStepsEndingOnTheGrid) {
   }
 }
 
+/// The oscillator, noting what each report carried.
+class ReportingOscillator : public Oscillator {
+ public:
+  using Oscillator::Oscillator;
+  void onStep(double t, const Vector& y, bool on_grid) override {
+    ++plain_reports;
+    Oscillator::onStep(t, y, on_grid);
+  }
+  void onRecordedStep(double t, const Vector& y, const Eigen::Ref<const Vector>& ydot, bool) override {
+    Vector exact;
+    rhs(t, y, exact);
+    worst_derivative_error = std::max(worst_derivative_error, (ydot - exact).lpNorm<Eigen::Infinity>());
+    reported.push_back(t);
+    reported_derivatives.push_back(ydot);
+  }
+  int plain_reports = 0;
+  double worst_derivative_error = 0.0;
+  std::vector<double> reported;
+  std::vector<Vector> reported_derivatives;
+};
+
+TEST(Cvodes, ARecordedIntegrationReportsTheRecordsDerivative) {
+  // With a record every report after the initial time comes with the derivative the
+  // record keeps there (the interpolant's: y' to the integration's accuracy); without
+  // one, only onStep.
+  for (const bool explicit_rk : {false, true}) {
+    for (const bool every_step : {true, false}) {
+      SCOPED_TRACE(std::string(explicit_rk ? "explicit Runge-Kutta" : "BDF") + (every_step ? ", every step" : ", grid"));
+      ReportingOscillator osc(2.0 * M_PI);
+      CvodesIntegrator integrator;
+      IntegratorSettings s;
+      s.explicit_runge_kutta = explicit_rk;
+      s.report_every_step = every_step;
+      s.relative_tolerance = 1e-8;
+      DenseTrajectory record;
+      ASSERT_TRUE(integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s, &record).ok());
+      EXPECT_EQ(osc.plain_reports, 1);  // the initial time
+      ASSERT_EQ(static_cast<int>(osc.reported.size()) + 1, record.numKnots());
+      for (int k = 1; k < record.numKnots(); ++k) {
+        EXPECT_EQ(osc.reported[k - 1], record.times()[k]);
+        EXPECT_EQ((osc.reported_derivatives[k - 1] - record.knotDerivative(k)).lpNorm<Eigen::Infinity>(), 0.0);
+      }
+      EXPECT_GT(osc.worst_derivative_error, 0.0);  // the interpolant's, not re-evaluated
+      EXPECT_LT(osc.worst_derivative_error, 1e-4);
+      ReportingOscillator unrecorded(2.0 * M_PI);
+      ASSERT_TRUE(integrator.integrate(unrecorded, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s).ok());
+      EXPECT_TRUE(unrecorded.reported.empty());
+      EXPECT_EQ(unrecorded.plain_reports, static_cast<int>(osc.reported.size()) + 1);
+    }
+  }
+}
+
 TEST(DenseTrajectory, LinearInterpolationRepresentsAPiecewiseLinearFunctionExactly) {
   DenseTrajectory u(1, DenseTrajectory::Interpolation::kLinear);
   const Vector ignored = Vector::Constant(1, 99.0);  // knot derivatives play no part

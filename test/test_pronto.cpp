@@ -504,14 +504,15 @@ TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) 
 }
 
 TEST(Solver, AnIterateCostedByALooseTrialIsReEvaluatedNotTakenForTheCostsResolution) {
-  // Trials 30x looser than the package's (trial_tolerance_factor 0.03): iteration 10's
-  // full Newton step is accepted at relative tolerance 8.6e-5 with a cost 1e-3 below its
-  // true value, below the optimum's. No step of iteration 11 (promising 1.4e-4) can then
-  // pass against it, and the solve ended "converged to the cost's resolution" at
-  // |Dh.zeta| 2.8e-4, 7x the tolerance (measured). The iterate must be re-evaluated at
-  // the state tolerance and the iteration repeated, to a real convergence.
+  // Trials 20x looser than the package's (trial_tolerance_factor 0.02): a full Newton
+  // step is accepted at a loose relative tolerance with a cost below its true value,
+  // below the optimum's. No step of the next iteration can then pass against it, and
+  // without the re-evaluation the solve ends "converged to the cost's resolution" at
+  // |Dh.zeta| 1.8e-4, 4.4x the tolerance (measured on session 14's solver; on session
+  // 12's the factor 0.03 forced it: the scenario depends on the path). The iterate must
+  // be re-evaluated at the state tolerance and the iteration repeated, to a real convergence.
   WavingMorph w;
-  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) { options.trial_tolerance_factor = 0.03; });
+  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) { options.trial_tolerance_factor = 0.02; });
   ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
   int re_evaluated = 0;
   for (const IterationReport& h : r.history) re_evaluated += h.note.find("the iterate re-evaluated") != std::string::npos;

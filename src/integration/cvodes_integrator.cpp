@@ -479,13 +479,17 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
 
   const std::vector<double> stops = stopTimes(grid, t0, t1);
   Vector y_now = y0, ydot(n), y_grid(n);
-  system.onStep(t0, y_now, true);
   KnotRecord knots(n, record ? (settings.report_every_step ? 3 : 1) * (stops.size() + 1) : 0);
-  // A knot with the derivative of the step's interpolant at tk.
-  auto keep = [&](double tk, const Vector& yk) {
+  // Reports a time to the system, and keeps it as a knot with the derivative of the
+  // step's interpolant there if there is a record.
+  auto report = [&](double tk, const Vector& yk, bool on_grid) {
+    if (!record) return system.onStep(tk, yk, on_grid);
     ERKStepGetDky(run.mem, tk, 1, run.dky);
-    knots.keep(tk, yk, Eigen::Map<const Vector>(N_VGetArrayPointer(run.dky), n));
+    const Eigen::Map<const Vector> derivative(N_VGetArrayPointer(run.dky), n);
+    system.onRecordedStep(tk, yk, derivative, on_grid);
+    knots.keep(tk, yk, derivative);
   };
+  system.onStep(t0, y_now, true);  // before any right-hand side (it may set the system up)
   if (record) {
     if (!system.rhs(t0, y_now, ydot)) return fail("the right-hand side failed at the initial time");
     knots.keep(t0, y_now, ydot);
@@ -506,8 +510,7 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
       y_grid = Eigen::Map<const Vector>(N_VGetArrayPointer(run.dky), n);
       if (system.hasProjection() && !system.project(tg, y_grid))
         return fail("the interpolated solution cannot be projected at t = " + std::to_string(tg));
-      system.onStep(tg, y_grid, true);
-      if (record) keep(tg, y_grid);
+      report(tg, y_grid, true);
     }
     y_now = state.head(n);
     const bool on_grid = std::abs(t - stops[next]) <= eps;
@@ -522,8 +525,7 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
       restart = (y_now - before).lpNorm<Eigen::Infinity>() > 0.0;
     }
     if (on_grid || settings.report_every_step) {
-      system.onStep(t, y_now, on_grid);
-      if (record) keep(t, y_now);
+      report(t, y_now, on_grid);
     }
     out.time_reached = t;
     if (on_grid && ++next == stops.size()) break;
@@ -616,9 +618,9 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
 
   const std::vector<double> stops = stopTimes(grid, t0, t1);
   Vector y_now = y0;
-  system.onStep(t0, y_now, true);
   // The grid's knots, and as many again for step ends (no regrowth copies).
   KnotRecord knots(n, record ? (settings.report_every_step ? 2 : 1) * (stops.size() + 1) : 0);
+  system.onStep(t0, y_now, true);  // before any right-hand side (it may set the system up)
   if (record) {
     if (!system.rhs(t0, y_now, impl.ydot)) return fail("the right-hand side failed at the initial time");
     knots.keep(t0, y_now, impl.ydot);
@@ -632,7 +634,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     if (!pending.active()) return;
     if (pending.missedByHermite(tk, yk, dk, impl.relative_tolerance, impl.absolute_tolerance))
       pending.flush([&](double ti, const Vector& yi, const Eigen::Ref<const Vector>& di) {
-        system.onStep(ti, yi, false);
+        system.onRecordedStep(ti, yi, di, false);
         knots.keep(ti, yi, di);
       });
     pending.setOpeningKnot(tk, yk, dk);
@@ -661,9 +663,11 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       if (record) {
         CVodeGetDky(run.mem, tg, 1, run.dky);
         closeInterval(tg, y_grid, view(run.dky));
+        system.onRecordedStep(tg, y_grid, view(run.dky), true);
+        knots.keep(tg, y_grid, view(run.dky));
+      } else {
+        system.onStep(tg, y_grid, true);
       }
-      system.onStep(tg, y_grid, true);
-      if (record) knots.keep(tg, y_grid, view(run.dky));
     }
     y_now = view(run.y);
     const bool on_grid = std::abs(t - stops[next]) <= eps;
@@ -672,9 +676,11 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
       if (record) {
         CVodeGetDky(run.mem, t, 1, run.dky);
         closeInterval(t, y_now, view(run.dky));
+        system.onRecordedStep(t, y_now, view(run.dky), on_grid);
+        knots.keep(t, y_now, view(run.dky));
+      } else {
+        system.onStep(t, y_now, on_grid);
       }
-      system.onStep(t, y_now, on_grid);
-      if (record) knots.keep(t, y_now, view(run.dky));
     } else if (pending.active()) {  // held with the step's derivative (its interpolant is gone later)
       CVodeGetDky(run.mem, t, 1, run.dky);
       pending.add(t, y_now, view(run.dky));

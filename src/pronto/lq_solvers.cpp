@@ -378,8 +378,8 @@ class RegulatorRiccati : public OdeSystem {
     riccatiJacobian(local_.A - local_.B * rbp_, nullptr, jac);
     return true;
   }
-  void onStep(double t, const Vector& y, bool on_grid) override {
-    if (!on_grid || t > local_.problem().end_time) return;  // gains sampled on the grid
+  void onStep(double t, const Vector& y, bool) override {
+    if (t > local_.problem().end_time) return;  // gains at the step ends (and at T)
     local_.at(t);
     unpackSymmetric(y, p_);
     local_.multiplyBTranspose(p_, bp_);
@@ -574,8 +574,16 @@ class DescentState : public OdeSystem {
     integrand[0] = local_.a.dot(z) + local_.b.dot(v_);
     return true;
   }
-  void onStep(double t, const Vector& z, bool) override {
-    // v' = -Ko' z - Ko z' - vo', with the gains' rates from their spline.
+  void onStep(double t, const Vector& z, bool) override { recordInput(t, z, nullptr); }
+  void onRecordedStep(double t, const Vector& z, const Eigen::Ref<const Vector>& z_dot, bool) override {
+    recordInput(t, z, &z_dot);
+  }
+  DenseTrajectory v_out;
+
+ private:
+  /// v and v' = -Ko' z - Ko z' - vo' at t, the gains' rates from their spline; z' from
+  /// the record (else from the right-hand side).
+  void recordInput(double t, const Vector& z, const Eigen::Ref<const Vector>* z_dot) {
     local_.at(t);
     gains_.evaluate(t, &packed_, &packed_rate_, nullptr);
     unpack();
@@ -583,17 +591,18 @@ class DescentState : public OdeSystem {
     cached_time_ = t;
     v_ = -packed_.tail(nu_);
     v_.noalias() -= ko_.lazyProduct(z);
-    local_.multiplyA(z, z_dot_);
-    local_.multiplyB(v_, bv_);
-    z_dot_ += bv_;
+    if (z_dot) {
+      z_dot_ = *z_dot;
+    } else {
+      local_.multiplyA(z, z_dot_);
+      local_.multiplyB(v_, bv_);
+      z_dot_ += bv_;
+    }
     v_rate_ = -packed_rate_.tail(nu_);
     v_rate_.noalias() -= ko_rate_.lazyProduct(z);
     v_rate_.noalias() -= ko_.lazyProduct(z_dot_);
     v_out.append(t, v_, v_rate_);
   }
-  DenseTrajectory v_out;
-
- private:
   /// Sets v = -Ko z - vo at t (and local's linearization at t); rhs, Jacobian and
   /// quadrature at one time share the gains.
   void inputAt(double t, const Vector& z) {
@@ -628,8 +637,12 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   packSymmetric(p_end, y_end);
   // Start past T with the dynamics frozen at T, so Pr arrives at T near its stationary
   // value: Kr then has no terminal boundary layer that the grid could not resolve.
+  // The gain is kept at the step ends, and at T (the one grid time asked for), as a C2
+  // spline (the regulator's steps are longer than the grid's spacing).
+  IntegratorSettings settings = options.regulator_integration;
+  settings.report_every_step = true;
   const IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
-                                                      y_end, pb.grid, options.regulator_integration, nullptr, cancel);
+                                                      y_end, {pb.end_time}, settings, nullptr, cancel);
   LqOutcome out = outcomeOf(run, "regulator Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;

@@ -49,16 +49,30 @@ class ClosedLoop : public OdeSystem {
   }
   bool hasProjection() const override { return model_.numStrings() > 0; }
   bool project(double, Vector& x) override { return projectOntoConstraints(model_, x); }
-  // u = mu + K (alpha - x) and its rate, recorded at every step.
-  void onStep(double t, const Vector& x, bool) override {
+  // u = mu + K (alpha - x) and its rate u' = mu' + K' (alpha - x) + K (alpha' - x'),
+  // recorded at every reported time; x' from the record (else from the dynamics).
+  void onStep(double t, const Vector& x, bool) override { recordInput(t, x, nullptr); }
+  void onRecordedStep(double t, const Vector& x, const Eigen::Ref<const Vector>& xdot, bool) override {
+    recordInput(t, x, &xdot);
+  }
+  void recordInput(double t, const Vector& x, const Eigen::Ref<const Vector>* xdot) {
     cached_time_ = std::numeric_limits<double>::quiet_NaN();
     curve_.evaluate(t, alpha_, mu_, alpha_dot_, mu_dot_);
     u_ = mu_;
     u_dot_ = mu_dot_;
-    if (gain_) gain_->evaluate(t, k_, k_dot_);
-    if (gain_) u_.noalias() += k_ * (alpha_ - x);
-    computeDynamics(model_, data_, x, u_);
-    if (gain_) u_dot_.noalias() += k_dot_ * (alpha_ - x) + k_ * (alpha_dot_ - data_.xdot);
+    if (gain_) {
+      gain_->evaluate(t, k_, k_dot_);
+      error_ = alpha_ - x;
+      u_.noalias() += k_ * error_;
+      if (xdot) {
+        error_dot_ = alpha_dot_ - *xdot;
+      } else {
+        computeDynamics(model_, data_, x, u_);
+        error_dot_ = alpha_dot_ - data_.xdot;
+      }
+      u_dot_.noalias() += k_dot_ * error_;
+      u_dot_.noalias() += k_ * error_dot_;
+    }
     u_out_.append(t, u_, u_dot_);
   }
   const TrackingCost& cost() const { return cost_; }
@@ -70,7 +84,7 @@ class ClosedLoop : public OdeSystem {
   const FeedbackGain* gain_;
   TrackingCost cost_;
   ModelData data_;
-  Vector alpha_, mu_, u_, alpha_dot_, mu_dot_, u_dot_, error_;
+  Vector alpha_, mu_, u_, alpha_dot_, mu_dot_, u_dot_, error_, error_dot_;
   Matrix k_, k_dot_;
   double cached_time_ = std::numeric_limits<double>::quiet_NaN();
 };

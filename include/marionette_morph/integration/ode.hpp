@@ -33,6 +33,13 @@ class OdeSystem {
   /// `on_grid` tells whether t is one of the grid times (every grid time is reported,
   /// as a step end or interpolated).
   virtual void onStep(double /*t*/, const Vector& /*y*/, bool /*on_grid*/) {}
+  /// Called instead of onStep where the integration keeps a record (after the initial
+  /// time, which onStep reports), with the record's derivative at t (from the
+  /// integrator's interpolant: y' to the integration's accuracy, not re-evaluated at a
+  /// projected y). By default, onStep.
+  virtual void onRecordedStep(double t, const Vector& y, const Eigen::Ref<const Vector>& /*ydot*/, bool on_grid) {
+    onStep(t, y, on_grid);
+  }
 };
 
 struct IntegratorSettings {
