@@ -58,6 +58,11 @@ void scale(realtype c, N_Vector x, N_Vector z) {
 #pragma GCC ivdep
   for (long i = 0; i < n; ++i) zd[i] = c * xd[i];
 }
+void constant(realtype c, N_Vector z) {
+  const long n = NV_LENGTH_S(z);
+  double* zd = NV_DATA_S(z);
+  for (long i = 0; i < n; ++i) zd[i] = c;
+}
 realtype wrmsNorm(N_Vector x, N_Vector w) {
   return std::sqrt(data(x).cwiseProduct(data(w)).squaredNorm() / static_cast<double>(NV_LENGTH_S(x)));
 }
@@ -104,6 +109,7 @@ void useFastOperations(N_Vector v) {
   v->ops->nvscaleaddmulti = scaleAddMulti;
   v->ops->nvlinearsum = linearSum;
   v->ops->nvscale = scale;
+  v->ops->nvconst = constant;
   v->ops->nvwrmsnorm = wrmsNorm;
 }
 // The dense matrix operations of the Newton matrix M = I - gamma J.
