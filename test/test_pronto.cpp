@@ -504,27 +504,36 @@ TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) 
 }
 
 TEST(Solver, AnIterateCostedByALooseTrialIsReEvaluatedNotTakenForTheCostsResolution) {
-  // Trials 20x looser than the package's (trial_tolerance_factor 0.02): a full Newton
-  // step is accepted at a loose relative tolerance with a cost below its true value,
-  // below the optimum's. No step of the next iteration can then pass against it, and
-  // without the re-evaluation the solve ends "converged to the cost's resolution" at
-  // |Dh.zeta| 1.8e-4, 4.4x the tolerance (measured on session 14's solver; on session
-  // 12's the factor 0.03 forced it: the scenario depends on the path). The iterate must
-  // be re-evaluated at the state tolerance and the iteration repeated, to a real convergence.
+  // Trials looser than the package's (trial_tolerance_factor 0.01 to 0.05, up to 1e-3):
+  // a full Newton step can be accepted at a loose relative tolerance with a cost below
+  // its true value, below the optimum's. No step of the next iteration can then pass
+  // against it, and without the re-evaluation the solve ended "converged to the cost's
+  // resolution" at |Dh.zeta| 4.4x the tolerance (measured, factor 0.02). The iterate must
+  // be re-evaluated at the state tolerance and the iteration repeated, to a real
+  // convergence. Which settings meet the scenario moves with every change of the path's
+  // round-off (session 14: 5 of these 8 on one build, 2 on the next), so all eight run:
+  // each must converge for real, and at least one must have re-evaluated.
   WavingMorph w;
-  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) { options.trial_tolerance_factor = 0.02; });
-  ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
   int re_evaluated = 0;
-  for (const IterationReport& h : r.history) re_evaluated += h.note.find("the iterate re-evaluated") != std::string::npos;
-  EXPECT_GE(re_evaluated, 1) << "no iterate was re-evaluated (if no accepted trial undercuts the optimum on this "
-                                "path any more, the scenario is not forced): "
-                             << r.message;
-  EXPECT_EQ(r.message.find("resolution"), std::string::npos) << r.message;
-  EXPECT_LE(std::abs(r.history.back().descent), w.config.options.tolerance * r.history.back().cost);
-  EXPECT_NEAR(r.continuous_cost, 39.6861, kSameOptimum * 39.6861);
-  // The history carries accurate costs: the undercutting one appears only in the note.
-  for (size_t k = 1; k < r.history.size(); ++k) EXPECT_LT(r.history[k].cost, r.history[k - 1].cost) << "iteration " << k;
-  EXPECT_LE(r.iterations, 15);
+  for (const double factor : {0.01, 0.02, 0.03, 0.05})
+    for (const double loosest : {1e-4, 1e-3}) {
+      SCOPED_TRACE("trial_tolerance_factor " + std::to_string(factor) + ", loosest " + std::to_string(loosest));
+      const SolverResult r = solveOnOneThread(w, [&](SolverOptions& options) {
+        options.trial_tolerance_factor = factor;
+        options.loosest_trial_tolerance = loosest;
+      });
+      ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+      for (const IterationReport& h : r.history)
+        re_evaluated += h.note.find("the iterate re-evaluated") != std::string::npos;
+      EXPECT_EQ(r.message.find("resolution"), std::string::npos) << r.message;
+      EXPECT_LE(std::abs(r.history.back().descent), w.config.options.tolerance * r.history.back().cost);
+      EXPECT_NEAR(r.continuous_cost, 39.6861, kSameOptimum * 39.6861);
+      // The history carries accurate costs: an undercutting one appears only in a note.
+      for (size_t k = 1; k < r.history.size(); ++k) EXPECT_LT(r.history[k].cost, r.history[k - 1].cost) << "iteration " << k;
+      EXPECT_LE(r.iterations, 15);
+    }
+  EXPECT_GE(re_evaluated, 1) << "no iterate was re-evaluated (if no accepted trial undercuts the optimum on these "
+                                "paths any more, the scenario is not forced)";
 }
 
 TEST(Solver, TheWavingMotionSampledAt200HzConvergesToo) {
