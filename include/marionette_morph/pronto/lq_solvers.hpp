@@ -85,7 +85,8 @@ class LocalModel {
   void computeNewtonColumnsFrom(int column);
 };
 
-/// A time-varying gain K(t) (nu x nx), sampled on the problem grid (cubic spline).
+/// A time-varying gain K(t) (nu x nx): a cubic spline through its values at the times the
+/// Riccati pass kept (the regulator: its step ends and T).
 class FeedbackGain {
  public:
   FeedbackGain() = default;
