@@ -477,9 +477,9 @@ SolverResult solveOnOneThread(const WavingMorph& w, const std::function<void(Sol
 
 TEST(Solver, ARegulatorThatDoesNotHoldTheIterateIsAFailedSearchNotAConvergence) {
   // A regulator without its lead time and firmer than the cost's own input weight (0.3
-  // of it): its gain's closed loop diverges from the iterate near T (a terminal layer the
-  // grid does not resolve), so re-projecting the iterate misses it and every trial fails
-  // (measured: after 1 iteration, trials at small steps 2x off the local model; at the
+  // of it): its gain (with a terminal layer at T, no lead time) does not hold the
+  // iterate, so re-projecting the iterate misses it and every trial fails
+  // (measured: after 1 iteration, trials at small steps 1.99 off the local model; at the
   // cost's own weight, the setting this test had first, the current solver converges).
   // That is not the cost's integration noise: the solve must not claim convergence (it
   // did, and then reported the drifted resampling, cost 10454), and it must return the

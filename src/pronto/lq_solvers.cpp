@@ -344,29 +344,34 @@ void riccatiJacobian(const Matrix& acl, const Vector* bv, Eigen::Ref<Matrix> jac
     }
 }
 
+/// Buffers of packedRiccatiRate's blocked path (kept by its caller: no allocation per
+/// right-hand side once sized).
+struct RiccatiRateWorkspace {
+  Matrix scaled, product;  // W G (m x n), G' W G (n x n)
+};
+
 /// The Riccati rate P' = G' W G - A'P - (A'P)' - Q in packed order (upper triangle,
 /// column by column), from ap = A'P, the gain-like G (m x n) and the diagonal W (m).
 /// Small ones in one pass without full matrices (for the arm their products and sums
 /// cost more than the arithmetic: -2.6 % of its instructions); large ones (the puppet's
-/// 80 x 80) with G' W G from Eigen's blocked product (3.8x fewer instructions there).
+/// 80 x 80) with G' W G from Eigen's blocked product (the single pass took its 1.0-1.5 s
+/// window to 7.68 G instructions, the blocked product to 6.55 G).
 void packedRiccatiRate(const Matrix& ap, const Matrix& g, const Eigen::Ref<const Vector>& w, const Matrix& q,
-                       Matrix& workspace, double* packed) {
+                       RiccatiRateWorkspace& workspace, double* packed) {
   const int n = static_cast<int>(ap.rows()), m = static_cast<int>(g.rows());
-  const bool small = static_cast<long>(n) * n * m <= kSmallProduct;
-  if (!small) {
-    workspace.noalias() = w.asDiagonal() * g;
-    workspace = (g.transpose() * workspace).eval();
+  if (static_cast<long>(n) * n * m > kSmallProduct) {
+    workspace.scaled.noalias() = w.asDiagonal() * g;
+    workspace.product.noalias() = g.transpose() * workspace.scaled;
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i <= j; ++i) *packed++ = workspace.product(i, j) - ap(i, j) - ap(j, i) - q(i, j);
+    return;
   }
   for (int j = 0; j < n; ++j) {
     const double* g_j = g.data() + static_cast<long>(j) * m;
     for (int i = 0; i <= j; ++i) {
+      const double* g_i = g.data() + static_cast<long>(i) * m;
       double sum = -ap(i, j) - ap(j, i) - q(i, j);
-      if (small) {
-        const double* g_i = g.data() + static_cast<long>(i) * m;
-        for (int c = 0; c < m; ++c) sum += g_i[c] * w[c] * g_j[c];
-      } else {
-        sum += workspace(i, j);
-      }
+      for (int c = 0; c < m; ++c) sum += g_i[c] * w[c] * g_j[c];
       *packed++ = sum;
     }
   }
@@ -389,7 +394,7 @@ class RegulatorRiccati : public OdeSystem {
     local_.multiplyATranspose(p_, ap_);
     local_.multiplyBTranspose(p_, bp_);
     ydot.resize(dimension());
-    packedRiccatiRate(ap_, bp_, r_inv_, q_, rbp_, ydot.data());  // Pr B Rr^-1 B' Pr = (B'Pr)' Rr^-1 (B'Pr)
+    packedRiccatiRate(ap_, bp_, r_inv_, q_, rate_workspace_, ydot.data());  // Pr B Rr^-1 B' Pr = (B'Pr)' Rr^-1 (B'Pr)
     return true;
   }
   bool hasJacobian() const override { return true; }
@@ -416,6 +421,7 @@ class RegulatorRiccati : public OdeSystem {
   int n_;
   Matrix q_, p_, ap_, bp_, rbp_;
   Vector r_inv_;
+  RiccatiRateWorkspace rate_workspace_;
 };
 
 // -q' = (A - B K)' q + a - K' b
@@ -534,7 +540,7 @@ class DescentRiccati : public OdeSystem {
     const LocalModel& l = w_.local();
     l.multiplyATranspose(w_.p(), ap_);
     ydot.resize(dimension());
-    packedRiccatiRate(ap_, ko_, w_.ro_diagonal(), w_.qo(), product_, ydot.data());  // (PB + So) Ro^-1 (..)' = Ko' Ro Ko
+    packedRiccatiRate(ap_, ko_, w_.ro_diagonal(), w_.qo(), rate_workspace_, ydot.data());  // (PB + So) Ro^-1 (..)' = Ko' Ro Ko
     // -r' = A'r + a - Ko' Ro vo   (Ro vo = B'r + b)
     l.multiplyATranspose(y.tail(n_), ar_);
     rvo_.noalias() = w_.ro_diagonal().asDiagonal() * vo_;
@@ -558,8 +564,9 @@ class DescentRiccati : public OdeSystem {
  private:
   DescentWeights& w_;
   int n_;
-  Matrix ko_, ap_, ar_, product_;
+  Matrix ko_, ap_, ar_;
   Vector vo_, rvo_;
+  RiccatiRateWorkspace rate_workspace_;
   std::vector<double> gain_times_, gain_values_;
 };
 
@@ -609,13 +616,10 @@ class DescentState : public OdeSystem {
     cached_time_ = t;
     v_ = -packed_.tail(nu_);
     v_.noalias() -= ko_.lazyProduct(z);
-    if (z_dot) {
+    if (z_dot)
       z_dot_ = *z_dot;
-    } else {
-      local_.multiplyA(z, z_dot_);
-      local_.multiplyB(v_, bv_);
-      z_dot_ += bv_;
-    }
+    else
+      rhs(t, z, z_dot_);  // the gains at t are cached
     v_rate_ = -packed_rate_.tail(nu_);
     v_rate_.noalias() -= ko_rate_.lazyProduct(z);
     v_rate_.noalias() -= ko_.lazyProduct(z_dot_);
