@@ -24,25 +24,28 @@ void assignProduct(Out&& out, const Lhs& lhs, const Rhs& rhs) {
     out.noalias() = lhs * rhs;
 }
 
-/// out = f.middleRows(first, count)' m.middleRows(first, count), plus the structural
-/// identity block: row i >= shifted_from also gets m's row i + shift. Small ones as dot
-/// products of contiguous column pieces, the identity term in the same pass.
-void transposedRowsTimes(const Matrix& f, const Eigen::Ref<const Matrix>& m, int first, int count,
+/// out = ft m.middleRows(first, count), ft (rows x count) the transpose of the dense
+/// rows, plus the structural identity block: row i >= shifted_from also gets m's row
+/// i + shift. Small ones column by column as sums of ft's contiguous columns (vectorized
+/// over the rows), the identity term first.
+void transposedRowsTimes(const Eigen::Ref<const Matrix>& ft, const Eigen::Ref<const Matrix>& m, int first, int count,
                          int shifted_from, int shift, Matrix& out) {
-  const int rows = static_cast<int>(f.cols()), cols = static_cast<int>(m.cols());
+  const int rows = static_cast<int>(ft.rows()), cols = static_cast<int>(m.cols());
   if (static_cast<long>(rows) * count * cols > kSmallProduct) {
-    out.noalias() = f.middleRows(first, count).transpose() * m.middleRows(first, count);
+    out.noalias() = ft * m.middleRows(first, count);
     out.bottomRows(rows - shifted_from) += m.middleRows(shifted_from + shift, rows - shifted_from);
     return;
   }
   out.resize(rows, cols);
   for (int j = 0; j < cols; ++j) {
     const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
-    for (int i = 0; i < rows; ++i) {
-      const double* f_col = f.data() + static_cast<long>(i) * f.rows() + first;
-      double sum = i >= shifted_from ? m_col[i + shift] : 0.0;
-      for (int k = 0; k < count; ++k) sum += f_col[k] * m_col[first + k];
-      out(i, j) = sum;
+    double* out_col = out.data() + static_cast<long>(j) * rows;
+    for (int i = 0; i < shifted_from; ++i) out_col[i] = 0.0;
+    for (int i = shifted_from; i < rows; ++i) out_col[i] = m_col[i + shift];
+    for (int k = 0; k < count; ++k) {
+      const double c = m_col[first + k];
+      const double* ft_col = ft.data() + static_cast<long>(k) * ft.outerStride();
+      for (int i = 0; i < rows; ++i) out_col[i] += ft_col[i] * c;
     }
   }
 }
@@ -103,8 +106,9 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
     ModelData data(model);
     for (int k = first; k < count; k += stride) {
       computeDynamicsDerivatives(model, data, states.col(k), inputs.col(k));
-      Eigen::Map<Matrix>(rows.col(k).data(), nd, nx) = data.A.middleRows(nq, nd);
-      Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nd, nu) = data.B.middleRows(nq, nd);
+      // Transposed (A's and B's dynamic rows as columns): the products A'm, B'm read them so.
+      Eigen::Map<Matrix>(rows.col(k).data(), nx, nd) = data.A.middleRows(nq, nd).transpose();
+      Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nu, nd) = data.B.middleRows(nq, nd).transpose();
     }
   });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
@@ -128,8 +132,8 @@ void LocalModel::at(double t) {
   iterate_.x.evaluate(t, x);
   iterate_.u.evaluate(t, u);
   linearization_table_.evaluate(t, buffer_);
-  A.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data(), nd, nx);
-  B.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data() + nd * nx, nd, nu);
+  A.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data(), nx, nd).transpose();
+  B.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data() + nd * nx, nu, nd).transpose();
   cost_.runningGradient(t, x, u, a, b);
   cached_time_ = t;
 }
@@ -137,13 +141,15 @@ void LocalModel::at(double t) {
 void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic();
-  transposedRowsTimes(A, m, nq, nd, nq, -nq, out);  // + (0; q rows of m): q' = qdot
+  const Eigen::Map<const Matrix> a_dynamic_t(buffer_.data(), model.numState(), nd);
+  transposedRowsTimes(a_dynamic_t, m, nq, nd, nq, -nq, out);  // + (0; q rows of m): q' = qdot
 }
 
 void LocalModel::multiplyBTranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
   const Model& model = *problem_.model;
   const int nq = model.numConfiguration(), nd = model.numDynamic();
-  transposedRowsTimes(B, m, nq, nd, 0, nq + nd, out);  // + kinematic acceleration rows: q_kin'' = u
+  const Eigen::Map<const Matrix> b_dynamic_t(buffer_.data() + nd * model.numState(), model.numInput(), nd);
+  transposedRowsTimes(b_dynamic_t, m, nq, nd, 0, nq + nd, out);  // + kinematic acceleration rows: q_kin'' = u
 }
 
 void LocalModel::multiplyA(const Vector& z, Vector& out) const {
