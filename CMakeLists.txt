@@ -32,6 +32,7 @@ find_package(catkin REQUIRED COMPONENTS message_generation ${ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(SUNDIALS REQUIRED COMPONENTS cvodes arkode nvecserial sunmatrixdense sunlinsoldense)
+message(STATUS "SUNDIALS ${SUNDIALS_VERSION} from ${SUNDIALS_DIR} (scripts/sundials builds an optimized one)")
 find_package(urdfdom REQUIRED)  # the URDF parser only (no ROS): model files
 
 add_message_files(FILES

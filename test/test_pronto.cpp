@@ -556,11 +556,13 @@ TEST(Solver, TheWavingMotionSampledAt200HzConvergesToo) {
 }
 
 TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIteration) {
-  // The waving morph at a tolerance of 1e-8 of the cost: after iteration 11 the quadratic
-  // model predicts |Dh.zeta| 5e-9 (below a tenth of the tolerance, 4e-7), the steepest
-  // direction measures ~3e-6 (the cost's resolution), so the same iteration computes
-  // Newton after all (which at this resolution may fail and fall back to the steepest
-  // direction already at hand), and the solve ends converged at the resolution. (The
+  // The waving morph at a tolerance of 3e-9 of the cost (1.2e-7): after iteration 11 the
+  // quadratic model predicts |Dh.zeta| 2e-9 to 5e-9 (below a tenth of the tolerance), the
+  // steepest direction measures 4e-7 to 3e-6 (at the cost's resolution), so the same
+  // iteration computes Newton after all (which at this resolution may fail and fall back
+  // to the steepest direction already at hand), and the solve ends converged at the
+  // resolution. (At 1e-8 the steepest 3.9e-7 of the optimized CVODES build of session 15
+  // met the tolerance, 4.0e-7, by 2 %, and the path was not taken.) (The
   // puppet's 1.0-1.5 s window took this path at its own tolerance in one run and not in
   // another: its steepest |Dh.zeta| there is at its resolution too.)
   // (With regulators kept after the last full steps the iterates differ slightly, and
@@ -568,7 +570,7 @@ TEST(Solver, ASteepestConvergenceCheckThatFailsFallsBackToNewtonInTheSameIterati
   // instead: a new regulator every iteration keeps this path.)
   WavingMorph w;
   const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
-    options.tolerance = 1e-8;
+    options.tolerance = 3e-9;
     options.regulator_reuse_decrease = 0.0;
   });
   ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
