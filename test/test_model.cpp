@@ -360,7 +360,7 @@ TEST(ModelFile, ThePuppetHasTheSpecsVariablesAndHangsInAStableEquilibrium) {
 
 TEST(SmallLu, SolvesPivotingSystemsAndRefusesAZeroPivot) {
   std::mt19937 rng(11);
-  for (const int n : {1, 2, 3, 8, 17, 44}) {
+  for (const int n : {1, 2, 3, 4, 5, 7, 8, 17, 36, 44, 45}) {  // the four-column blocks and their remainders
     auto randomMatrix = [&](int rows, int cols) {
       std::uniform_real_distribution<double> d(-1.0, 1.0);
       Matrix m(rows, cols);

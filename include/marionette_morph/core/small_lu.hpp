@@ -43,23 +43,58 @@ class SmallLu {
     return true;
   }
 
-  /// b := a^-1 b.
+  /// b := a^-1 b. The triangular solves take four columns at a time: one pass over the
+  /// rows below (or above) a 4 x 4 diagonal block updates them with all four unknowns
+  /// (a column at a time, the loop set-up cost more than the arithmetic at these sizes:
+  /// a 44 x 44 solve 6770 -> 3060 instructions, the arm morph -5.6 %). (Four columns at
+  /// a time in the factorization's trailing update: the morph +2.4 %, as it loses the
+  /// skip of the Newton matrices' zero entries column by column.)
   void solveInPlace(double* __restrict b) const {
     const int n = static_cast<int>(lu_.rows());
     const double* __restrict m = lu_.data();
+    auto col = [&](int j) { return m + static_cast<size_t>(j) * n; };
     for (int k = 0; k < n; ++k)
       if (pivot_[k] != k) std::swap(b[k], b[pivot_[k]]);
-    for (int j = 0; j < n; ++j) {  // L (unit diagonal)
-      const double x = b[j];
-      const double* __restrict col = m + static_cast<size_t>(j) * n;
-      if (x != 0.0)
-        for (int i = j + 1; i < n; ++i) b[i] -= col[i] * x;
+    int j = 0;
+    for (; j + 4 <= n; j += 4) {  // L (unit diagonal): block rows j .. j + 3, then below
+      const double* __restrict c0 = col(j);
+      const double* __restrict c1 = col(j + 1);
+      const double* __restrict c2 = col(j + 2);
+      const double* __restrict c3 = col(j + 3);
+      const double x0 = b[j];
+      const double x1 = b[j + 1] - c0[j + 1] * x0;
+      const double x2 = b[j + 2] - c0[j + 2] * x0 - c1[j + 2] * x1;
+      const double x3 = b[j + 3] - c0[j + 3] * x0 - c1[j + 3] * x1 - c2[j + 3] * x2;
+      b[j + 1] = x1;
+      b[j + 2] = x2;
+      b[j + 3] = x3;
+      for (int i = j + 4; i < n; ++i) b[i] -= c0[i] * x0 + c1[i] * x1 + c2[i] * x2 + c3[i] * x3;
     }
-    for (int j = n - 1; j >= 0; --j) {  // U
-      const double* __restrict col = m + static_cast<size_t>(j) * n;
-      const double x = b[j] /= col[j];
-      if (x != 0.0)
-        for (int i = 0; i < j; ++i) b[i] -= col[i] * x;
+    for (; j < n; ++j) {
+      const double x = b[j];
+      const double* __restrict c = col(j);
+      for (int i = j + 1; i < n; ++i) b[i] -= c[i] * x;
+    }
+    j = n - 1;
+    for (; j >= 3; j -= 4) {  // U: block rows j - 3 .. j, then above
+      const double* __restrict c3 = col(j);
+      const double* __restrict c2 = col(j - 1);
+      const double* __restrict c1 = col(j - 2);
+      const double* __restrict c0 = col(j - 3);
+      const double x3 = b[j] / c3[j];
+      const double x2 = (b[j - 1] - c3[j - 1] * x3) / c2[j - 1];
+      const double x1 = (b[j - 2] - c3[j - 2] * x3 - c2[j - 2] * x2) / c1[j - 2];
+      const double x0 = (b[j - 3] - c3[j - 3] * x3 - c2[j - 3] * x2 - c1[j - 3] * x1) / c0[j - 3];
+      b[j] = x3;
+      b[j - 1] = x2;
+      b[j - 2] = x1;
+      b[j - 3] = x0;
+      for (int i = 0; i < j - 3; ++i) b[i] -= c0[i] * x0 + c1[i] * x1 + c2[i] * x2 + c3[i] * x3;
+    }
+    for (; j >= 0; --j) {
+      const double* __restrict c = col(j);
+      const double x = b[j] /= c[j];
+      for (int i = 0; i < j; ++i) b[i] -= c[i] * x;
     }
   }
   void solveInPlace(Eigen::Ref<Vector> b) const { solveInPlace(b.data()); }
