@@ -26,8 +26,8 @@ void assignProduct(Out&& out, const Lhs& lhs, const Rhs& rhs) {
 
 /// out = ft m.middleRows(first, count), ft (rows x count) the transpose of the dense
 /// rows, plus the structural identity block: row i >= shifted_from also gets m's row
-/// i + shift. Small ones column by column as sums of ft's contiguous columns (vectorized
-/// over the rows), the identity term first.
+/// i + shift. Small ones entry by entry (the arm's 2- and 8-row products: loops over
+/// the rows, vectorized, cost more in set-up than their few multiply-adds).
 void transposedRowsTimes(const Eigen::Ref<const Matrix>& ft, const Eigen::Ref<const Matrix>& m, int first, int count,
                          int shifted_from, int shift, Matrix& out) {
   const int rows = static_cast<int>(ft.rows()), cols = static_cast<int>(m.cols());
@@ -37,15 +37,15 @@ void transposedRowsTimes(const Eigen::Ref<const Matrix>& ft, const Eigen::Ref<co
     return;
   }
   out.resize(rows, cols);
+  const double* __restrict ft_data = ft.data();
+  const long ft_stride = ft.outerStride();
   for (int j = 0; j < cols; ++j) {
-    const double* m_col = m.data() + static_cast<long>(j) * m.outerStride();
-    double* out_col = out.data() + static_cast<long>(j) * rows;
-    for (int i = 0; i < shifted_from; ++i) out_col[i] = 0.0;
-    for (int i = shifted_from; i < rows; ++i) out_col[i] = m_col[i + shift];
-    for (int k = 0; k < count; ++k) {
-      const double c = m_col[first + k];
-      const double* ft_col = ft.data() + static_cast<long>(k) * ft.outerStride();
-      for (int i = 0; i < rows; ++i) out_col[i] += ft_col[i] * c;
+    const double* __restrict m_col = m.data() + static_cast<long>(j) * m.outerStride();
+    double* __restrict out_col = out.data() + static_cast<long>(j) * rows;
+    for (int i = 0; i < rows; ++i) {  // each entry summed once, written once
+      double sum = i >= shifted_from ? m_col[i + shift] : 0.0;
+      for (int k = 0; k < count; ++k) sum += ft_data[i + k * ft_stride] * m_col[first + k];
+      out_col[i] = sum;
     }
   }
 }
