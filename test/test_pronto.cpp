@@ -711,35 +711,37 @@ TEST_F(WavingResult, RegulatorsAreKeptOnlyAfterFullStepsThatLoweredTheCostByLitt
 }
 
 TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
-  // Regulators kept after every full step (a huge reuse fraction), only three trials a
-  // search, and a tolerance past the cost's resolution: the solve goes on at the optimum
-  // until a search accepts nothing, and the step before it was a full one, so that
-  // search is judged with a kept regulator. The iteration is repeated with a new one and
-  // says so; its search may then fail on its own (at the cost's resolution), but a solve
-  // never ends on a search judged with a kept regulator. (The tolerance makes the
-  // scenario independent of the path: without it, it arose at iteration 15 on one CPU
-  // of this VM and not at all on another.)
+  // Regulators kept after every full step (a huge reuse fraction), few trials a search,
+  // and a tolerance past the cost's resolution: the solve goes on at the optimum until a
+  // search accepts nothing, and where the step before it was a full one, that search is
+  // judged with a kept regulator. The iteration is repeated with a new one and says so;
+  // its search may then fail on its own (at the cost's resolution), but a solve never
+  // ends on a search judged with a kept regulator. Which settings meet the scenario moves
+  // with the path's round-off (grid-only records met it until session 15, refined ones
+  // since), so several are run: each must keep the rules, and at least one must meet it.
   WavingMorph w;
-  const SolverResult r = solveOnOneThread(w, [](SolverOptions& options) {
-    options.regulator_reuse_decrease = 1e9;
-    options.max_line_search_trials = 3;
-    options.tolerance = 1e-12;
-    // Grid-only records: with the refined ones this solve ends converged at the
-    // derivative's resolution before any search fails (a path of its own).
-    options.state_integration.record_refinement = 0.0;
-  });
-  ASSERT_FALSE(r.history.empty());
   int repeated = 0;
-  for (const IterationReport& h : r.history) {
-    if (h.note.find("no step was accepted with the kept regulator") == std::string::npos) continue;
-    ++repeated;
-    EXPECT_FALSE(h.regulator_kept);
+  for (const double refinement : {0.0, 3.0}) {
+    for (const int trials : {3, 4}) {
+      const SolverResult r = solveOnOneThread(w, [&](SolverOptions& options) {
+        options.regulator_reuse_decrease = 1e9;
+        options.max_line_search_trials = trials;
+        options.tolerance = 1e-12;
+        options.state_integration.record_refinement = refinement;
+      });
+      ASSERT_FALSE(r.history.empty());
+      for (const IterationReport& h : r.history) {
+        if (h.note.find("no step was accepted with the kept regulator") == std::string::npos) continue;
+        ++repeated;
+        EXPECT_FALSE(h.regulator_kept) << "refinement " << refinement << ", trials " << trials;
+      }
+      if (r.status == SolverStatus::kLineSearchFailed) {
+        EXPECT_FALSE(r.history.back().regulator_kept) << "refinement " << refinement << ", trials " << trials;
+      }
+      EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3) << "refinement " << refinement << ", trials " << trials;
+    }
   }
-  EXPECT_GE(repeated, 1);
-  if (r.status == SolverStatus::kLineSearchFailed) {
-    EXPECT_FALSE(r.history.back().regulator_kept);
-  }
-  EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
+  EXPECT_GE(repeated, 1) << "no setting met a search that failed with a kept regulator";
 }
 
 TEST(Solver, AKeptRegulatorGetsOnlyItsTrialsBeforeANewOne) {
