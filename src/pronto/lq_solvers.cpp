@@ -490,11 +490,13 @@ class DescentWeights {
   void gains(const Eigen::Ref<const Vector>& y, Matrix& ko, Vector& vo) {
     unpackSymmetric(y.head(packed()), p_);
     local_.multiplyBTranspose(p_, bp_);
-    bp_ += s_.transpose();
-    ko.noalias() = ro_inv_.asDiagonal() * bp_;
     local_.multiplyBTranspose(y.tail(n_), br_);
-    br_ += local_.b;
-    vo.noalias() = ro_inv_.asDiagonal() * br_;
+    const int m = static_cast<int>(ro_inv_.size());
+    ko.resize(m, n_);
+    vo.resize(m);
+    for (int j = 0; j < n_; ++j)  // plain loops: at the arm's 2 x 8 the expressions' set-up dominated
+      for (int i = 0; i < m; ++i) ko(i, j) = ro_inv_[i] * (bp_(i, j) + s_(j, i));
+    for (int i = 0; i < m; ++i) vo[i] = ro_inv_[i] * (br_(i, 0) + local_.b[i]);
   }
   LocalModel& local() { return local_; }
   const Matrix& qo() const { return qo_; }
