@@ -723,6 +723,7 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
   int repeated = 0;
   for (const double refinement : {0.0, 3.0}) {
     for (const int trials : {3, 4}) {
+      SCOPED_TRACE("record_refinement " + std::to_string(refinement) + ", trials " + std::to_string(trials));
       const SolverResult r = solveOnOneThread(w, [&](SolverOptions& options) {
         options.regulator_reuse_decrease = 1e9;
         options.max_line_search_trials = trials;
@@ -733,12 +734,12 @@ TEST(Solver, ASearchThatFailsWithAKeptRegulatorIsRepeatedWithANewOne) {
       for (const IterationReport& h : r.history) {
         if (h.note.find("no step was accepted with the kept regulator") == std::string::npos) continue;
         ++repeated;
-        EXPECT_FALSE(h.regulator_kept) << "refinement " << refinement << ", trials " << trials;
+        EXPECT_FALSE(h.regulator_kept);
       }
       if (r.status == SolverStatus::kLineSearchFailed) {
-        EXPECT_FALSE(r.history.back().regulator_kept) << "refinement " << refinement << ", trials " << trials;
+        EXPECT_FALSE(r.history.back().regulator_kept);
       }
-      EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3) << "refinement " << refinement << ", trials " << trials;
+      EXPECT_NEAR(r.continuous_cost, 39.6861, 1e-3);
     }
   }
   EXPECT_GE(repeated, 1) << "no setting met a search that failed with a kept regulator";

@@ -47,8 +47,8 @@ class SmallLu {
   /// rows below (or above) a 4 x 4 diagonal block updates them with all four unknowns
   /// (a column at a time, the loop set-up cost more than the arithmetic at these sizes:
   /// a 44 x 44 solve 6770 -> 3060 instructions, the arm morph -5.6 %). (Four columns at
-  /// a time in the factorization's trailing update: the morph +2.4 %, as it loses the
-  /// skip of the Newton matrices' zero entries column by column.)
+  /// a time in the factorization's trailing update measured slower: +2.4 % with adjacent
+  /// columns, +0.6 % with the columns of nonzero pivot-row entries gathered.)
   void solveInPlace(double* __restrict b) const {
     const int n = static_cast<int>(lu_.rows());
     const double* __restrict m = lu_.data();
