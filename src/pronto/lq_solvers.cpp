@@ -112,30 +112,48 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
     }
   });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
-  // The structural part, fixed: q' = qdot, q_kin'' = u (the dynamic rows come from at()).
-  A = Matrix::Zero(nx, nx);
-  A.topRightCorner(nq, nq).setIdentity();
-  B = Matrix::Zero(nx, nu);
-  B.bottomRows(nu).setIdentity();
-  buffer_.resize(nd * (nx + nu));
+  // The structural part, fixed: q' = qdot, q_kin'' = u (the dynamic rows come from the
+  // table at the current time).
+  a_full_ = Matrix::Zero(nx, nx);
+  a_full_.topRightCorner(nq, nq).setIdentity();
+  b_full_ = Matrix::Zero(nx, nu);
+  b_full_.bottomRows(nu).setIdentity();
+  buffer_.setZero(nd * (nx + nu));
 }
 
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
-    : x(other.x), u(other.u), a(other.a), b(other.b), A(other.A), B(other.B), problem_(problem), iterate_(iterate),
+    : x(other.x), u(other.u), a(other.a), b(other.b), problem_(problem), iterate_(iterate),
       cost_(problem), cached_time_(std::numeric_limits<double>::quiet_NaN()), spacing_(other.spacing_),
-      linearization_table_(other.linearization_table_), buffer_(other.buffer_), newton_(other.newton_) {}
+      linearization_table_(other.linearization_table_), buffer_(other.buffer_), a_full_(other.a_full_),
+      b_full_(other.b_full_), newton_(other.newton_) {}
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
-  const Model& model = *problem_.model;
-  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
   iterate_.x.evaluate(t, x);
   iterate_.u.evaluate(t, u);
   linearization_table_.evaluate(t, buffer_);
-  A.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data(), nx, nd).transpose();
-  B.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data() + nd * nx, nu, nd).transpose();
+  full_current_ = false;
   cost_.runningGradient(t, x, u, a, b);
   cached_time_ = t;
+}
+
+void LocalModel::fillFullJacobians() const {
+  if (full_current_) return;
+  const Model& model = *problem_.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
+  a_full_.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data(), nx, nd).transpose();
+  b_full_.middleRows(nq, nd) = Eigen::Map<const Matrix>(buffer_.data() + nd * nx, nu, nd).transpose();
+  full_current_ = true;
+}
+
+const Matrix& LocalModel::A() const {
+  fillFullJacobians();
+  return a_full_;
+}
+
+const Matrix& LocalModel::B() const {
+  fillFullJacobians();
+  return b_full_;
 }
 
 void LocalModel::multiplyATranspose(const Eigen::Ref<const Matrix>& m, Matrix& out) const {
@@ -157,7 +175,7 @@ void LocalModel::multiplyA(const Vector& z, Vector& out) const {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
   out.resize(z.size());
   out.head(nq) = z.tail(nq);
-  assignProduct(out.segment(nq, nd), A.middleRows(nq, nd), z);
+  assignProduct(out.segment(nq, nd), A().middleRows(nq, nd), z);
   out.tail(nu).setZero();
 }
 
@@ -166,7 +184,7 @@ void LocalModel::multiplyB(const Vector& v, Vector& out) const {
   const int nq = model.numConfiguration(), nd = model.numDynamic(), nu = model.numInput();
   out.resize(model.numState());
   out.head(nq).setZero();
-  assignProduct(out.segment(nq, nd), B.middleRows(nq, nd), v);
+  assignProduct(out.segment(nq, nd), B().middleRows(nq, nd), v);
   out.tail(nu) = v;
 }
 
@@ -409,7 +427,7 @@ class RegulatorRiccati : public OdeSystem {
     unpackSymmetric(y, p_);
     local_.multiplyBTranspose(p_, bp_);
     rbp_.noalias() = r_inv_.asDiagonal() * bp_;
-    riccatiJacobian(local_.A - local_.B * rbp_, nullptr, jac);
+    riccatiJacobian(local_.A() - local_.B() * rbp_, nullptr, jac);
     return true;
   }
   void onStep(double t, const Vector& y, bool) override {
@@ -449,7 +467,7 @@ class ProjectedCostate : public OdeSystem {
   bool jacobian(double t, const Vector&, Eigen::Ref<Matrix> jac) override {
     local_.at(t);
     gain_.evaluate(t, k_);
-    jac = -(local_.A - local_.B * k_).transpose();
+    jac = -(local_.A() - local_.B() * k_).transpose();
     return true;
   }
 
@@ -477,7 +495,7 @@ class DescentWeights {
     p_.resize(n_, n_);
   }
   int packed() const { return packedSize(n_); }
-  /// Linearization and weights at t (local.A, B, a, b are then valid).
+  /// Linearization and weights at t (local's A(), B(), a, b are then at t).
   void at(double t) {
     local_.at(t);
     if (newton_ && t != newton_time_) {
@@ -561,8 +579,8 @@ class DescentRiccati : public OdeSystem {
     w_.at(t);
     w_.gains(y, ko_, vo_);
     const LocalModel& l = w_.local();
-    const Matrix acl = l.A - l.B * ko_;
-    const Vector bv = l.B * vo_;
+    const Matrix acl = l.A() - l.B() * ko_;
+    const Vector bv = l.B() * vo_;
     riccatiJacobian(acl, &bv, jac);
     jac.rightCols(n_).setZero();
     jac.bottomRightCorner(n_, n_) = -acl.transpose();
@@ -597,7 +615,7 @@ class DescentState : public OdeSystem {
   bool hasJacobian() const override { return true; }
   bool jacobian(double t, const Vector& z, Eigen::Ref<Matrix> jac) override {
     inputAt(t, z);
-    jac = local_.A - local_.B * ko_;
+    jac = local_.A() - local_.B() * ko_;
     return true;
   }
   int quadratureDimension() const override { return 1; }

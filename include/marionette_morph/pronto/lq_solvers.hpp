@@ -36,10 +36,13 @@ class LocalModel {
   /// another thread: evaluation caches are per object).
   LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate);
 
-  /// Sets x, u, A, B, a, b at time t.
+  /// Sets x, u, a, b (and what A(), B() return) at time t.
   void at(double t);
   Vector x, u, a, b;
-  Matrix A, B;
+  /// A = f_x, B = f_u at the current time, full (nx x nx, nx x nu): built on first use
+  /// after at() (the Riccati right-hand sides only need the products below).
+  const Matrix& A() const;
+  const Matrix& B() const;
 
   /// Products with A and B at the current time (after at()), using their structure:
   /// q' = qdot and q_kin'' = u are fixed, only the dynamic acceleration rows are dense.
@@ -71,7 +74,10 @@ class LocalModel {
   double cached_time_;
   double spacing_;
   CubicSpline linearization_table_;
-  Vector buffer_;
+  Vector buffer_;  // at cached_time_: A's and B's dynamic rows, transposed
+  void fillFullJacobians() const;
+  mutable Matrix a_full_, b_full_;
+  mutable bool full_current_ = false;  // a_full_, b_full_ are at cached_time_
   struct NewtonTable {
     std::vector<double> times;
     Matrix states, inputs, costates;  // along the iterate at the table times
