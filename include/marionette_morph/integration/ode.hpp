@@ -68,7 +68,7 @@ struct IntegratorSettings {
   /// most budget * (floor + (1 - floor) * |t - t0| / |t1 - t0|) steps. A solution that
   /// stiffens early (a Riccati on its way to a conjugate point) then fails early.
   double prorated_budget_floor = 1.0;
-  /// true (overrides `stiff`): ARKODE's explicit Runge-Kutta (Dormand-Prince 5(4)), for
+  /// true (overrides `stiff`): ARKODE's explicit Runge-Kutta (Cash-Karp 5(4)), for
   /// non-stiff systems whose right-hand side changes law at the grid times
   /// (`steps_end_on_grid`): a one-step method restarts there at no cost, where a BDF
   /// history spans every change. The projection, if any, is applied at the grid times

@@ -120,11 +120,11 @@ struct SolverOptions {
   /// `stiff: false` for large models (a dense BDF Jacobian of n(n+1)/2 unknowns).
   IntegratorSettings regulator_integration{1e-4, 1e-4, 0.05, 20000, 1e12};
   /// The result's final projection onto inputs linear between samples (once per
-  /// morph): tight, so re-integrating one sample lands on the next to ~1e-6 (1e-5 promised).
-  /// Explicit Runge-Kutta restarted at every sample (the inputs' slope changes there):
-  /// BDF's history spans every kink (the arm: 12869 steps, 19641 right-hand sides and
-  /// 19638 linear solves, 10 % of the morph; ERK: 2059 steps, 15374 right-hand sides,
-  /// no linear algebra; the puppet's 0.5 s window 33 -> 6 ms). Set
+  /// morph): tight, so re-integrating one sample lands on the next to ~1e-8 (the arm;
+  /// 1e-5 promised). Explicit Runge-Kutta restarted at every sample (the inputs' slope
+  /// changes there): BDF's history spans every kink (the arm: 12869 steps, 19641
+  /// right-hand sides and 19638 linear solves, 10 % of the morph; ERK: 1089 steps, 9931
+  /// right-hand sides, no linear algebra; the puppet's 0.5 s window 33 -> 6 ms). Set
   /// `explicit_runge_kutta: false` for a model stiff enough to need BDF here.
   IntegratorSettings output_integration{1e-7, 1e-9, 0.01, 20000, 1e4, true, true, false, 0, 1.0, true};
   /// The linearization A(t), B(t) is computed at the grid times and the iterate's knots,
