@@ -651,9 +651,139 @@ TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
   EXPECT_LE(coarse.iterations, 15);
 }
 
+/// A Newton direction about `local` (costate, Newton terms, Newton Riccati), as the solver
+/// computes it.
+DescentDirection newtonDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator) {
+  FeedbackGain regulator;
+  EXPECT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
+  DenseTrajectory costate;
+  EXPECT_TRUE(solveCostate(local, regulator, options, integrator, costate, nullptr).ok);
+  local.tabulateNewtonTerms(costate, options.newton_table_spacing, 1);
+  DescentDirection direction;
+  const LqOutcome lq = solveDescent(local, true, options, integrator, direction, nullptr);
+  EXPECT_TRUE(lq.ok) << lq.message;
+  return direction;
+}
+
+/// Largest |a(t) - b(t)| over the grid.
+double maxDifference(const DenseTrajectory& a, const DenseTrajectory& b, const std::vector<double>& grid) {
+  double d = 0.0;
+  for (double t : grid) d = std::max(d, (a(t) - b(t)).lpNorm<Eigen::Infinity>());
+  return d;
+}
+
+double maxNorm(const DenseTrajectory& a, const std::vector<double>& grid) {
+  double d = 0.0;
+  for (double t : grid) d = std::max(d, a(t).lpNorm<Eigen::Infinity>());
+  return d;
+}
+
+TEST(Newton, TheNewtonGainKeptAtItsOwnIterateGivesTheNewtonDirection) {
+  // solveDescentWithGain solves only the affine term with a given Ko: with the Newton
+  // Riccati's own Ko about the same linearization, the LQ solution is the same. (At the
+  // LQ solves' production tolerances both carry their integration noise: measured 3e-4
+  // of Dh.zeta, 1 % of v; here tight: measured 1.2e-7 of Dh.zeta, 1.0e-5 of z, 3.3e-4
+  // of v, where a wrong term of the affine equation is off by a sizeable fraction.)
+  WavingMorph w;
+  SolverOptions options = w.config.options;
+  options.threads = 1;
+  options.max_iterations = 10;  // in the Newton phase: its model is positive definite
+  const SolverResult near = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(near.iterations, 10) << near.message;
+  options.riccati_integration.relative_tolerance = 1e-9;
+  options.riccati_integration.absolute_tolerance = 1e-11;
+  CvodesIntegrator integrator;
+  LocalModel local(w.problem, near.trajectory, 1, options.linearization_spacing);
+  const DescentDirection newton = newtonDirection(local, options, integrator);
+  ASSERT_LT(newton.descent, 0.0);
+  DescentDirection kept;
+  const LqOutcome lq = solveDescentWithGain(local, newton.gains, options, integrator, kept, nullptr);
+  ASSERT_TRUE(lq.ok) << lq.message;
+  const double dz = maxDifference(kept.z, newton.z, w.problem.grid) / maxNorm(newton.z, w.problem.grid);
+  const double dv = maxDifference(kept.v, newton.v, w.problem.grid) / maxNorm(newton.v, w.problem.grid);
+  std::printf("Dh.zeta: Newton %.9e, its gain kept %.9e; z, v differ by %.2e, %.2e of their largest\n",
+              newton.descent, kept.descent, dz, dv);
+  EXPECT_NEAR(kept.descent, newton.descent, 1e-6 * std::abs(newton.descent));
+  EXPECT_LT(dz, 1e-4);
+  EXPECT_LT(dv, 3e-3);
+}
+
+TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeasures) {
+  // After a full Newton step the kept gain's direction about the new iterate: a descent
+  // direction whose Dh.zeta is the projected cost's derivative along it (finite
+  // difference, tight tolerances), close to the fresh Newton direction's there.
+  WavingMorph w;
+  SolverOptions options = tightOptions(w.config.options);
+  options.threads = 1;
+  options.max_iterations = 10;
+  const SolverResult near = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(near.iterations, 10) << near.message;
+  CvodesIntegrator integrator;
+  LocalModel here(w.problem, near.trajectory, 1, options.linearization_spacing);
+  const DescentDirection step = newtonDirection(here, options, integrator);
+  FeedbackGain regulator;
+  ASSERT_TRUE(solveRegulator(here, options, integrator, regulator, nullptr).ok);
+  const Curve full{&near.trajectory.x, &near.trajectory.u, &step.z, &step.v, 1.0};
+  const ProjectionOutcome next = project(w.problem, full, &regulator, options, integrator, nullptr);
+  ASSERT_TRUE(next.ok) << next.message;
+  ASSERT_LT(next.cost, near.continuous_cost);
+
+  LocalModel there(w.problem, next.trajectory, 1, options.linearization_spacing);
+  DescentDirection kept;
+  ASSERT_TRUE(solveDescentWithGain(there, step.gains, options, integrator, kept, nullptr).ok);
+  const DescentDirection fresh = newtonDirection(there, options, integrator);
+  std::printf("at the next iterate: Dh.zeta with the kept gain %.6e, fresh Newton %.6e (this one %.6e)\n",
+              kept.descent, fresh.descent, step.descent);
+  ASSERT_LT(kept.descent, 0.0);
+  EXPECT_LT(std::abs(kept.descent), 0.1 * std::abs(step.descent));  // the step did its work
+  EXPECT_NEAR(kept.descent, fresh.descent, 0.2 * std::abs(fresh.descent));
+
+  FeedbackGain regulator_there;
+  ASSERT_TRUE(solveRegulator(there, options, integrator, regulator_there, nullptr).ok);
+  const ProjectionOutcome base =
+      project(w.problem, Curve{&next.trajectory.x, &next.trajectory.u}, &regulator_there, options, integrator, nullptr);
+  ASSERT_TRUE(base.ok);
+  const double gamma = 1e-2;
+  const Curve curve{&next.trajectory.x, &next.trajectory.u, &kept.z, &kept.v, gamma};
+  const ProjectionOutcome trial = project(w.problem, curve, &regulator_there, options, integrator, nullptr);
+  ASSERT_TRUE(trial.ok);
+  // Along a (near-)Newton direction h(gamma) ~ h + Dh.zeta (gamma - gamma^2 / 2), so the
+  // difference quotient is Dh.zeta (1 - gamma / 2). Measured: within 0.2 %.
+  const double slope = (trial.cost - base.cost) / gamma;
+  std::printf("finite-difference slope %.6e (gamma %.0e)\n", slope, gamma);
+  EXPECT_NEAR(slope, kept.descent * (1.0 - 0.5 * gamma), 0.02 * std::abs(kept.descent));
+}
+
+TEST_F(WavingResult, ANewtonGainIsKeptOnlyAfterAFullNewtonStepInTheQuadraticPhase) {
+  // SolverOptions::newton_gain_reuse_ratio: kept for the next iteration after a fresh
+  // Newton step of gamma = 1 whose |Dh.zeta| fell below that fraction of the one before.
+  const auto& h = result_->history;
+  const double ratio = waving_->config.options.newton_gain_reuse_ratio;
+  ASSERT_GT(ratio, 0.0);  // else this test says nothing
+  int kept = 0;
+  for (size_t k = 0; k < h.size(); ++k) {
+    if (!h[k].newton_gain_kept) continue;
+    ++kept;
+    ASSERT_GE(k, 2u);
+    EXPECT_EQ(h[k].method, DescentMethod::kNewton) << "iteration " << k;
+    EXPECT_EQ(h[k - 1].method, DescentMethod::kNewton) << "iteration " << k;
+    EXPECT_FALSE(h[k - 1].newton_gain_kept) << "iteration " << k << ": kept twice";
+    EXPECT_EQ(h[k - 1].step, 1.0) << "iteration " << k;
+    EXPECT_LT(std::abs(h[k - 1].descent), ratio * std::abs(h[k - 2].descent)) << "iteration " << k;
+    EXPECT_LT(h[k].descent, 0.0) << "iteration " << k;
+  }
+  EXPECT_EQ(kept, 1);  // the arm's last Newton iteration (measured: 11)
+  // Without it: the same iterations (a fresh Newton Riccati at iteration 11), the same optimum.
+  const SolverResult fresh = solveOnOneThread(*waving_, [](SolverOptions& o) { o.newton_gain_reuse_ratio = 0.0; });
+  ASSERT_EQ(fresh.status, SolverStatus::kConverged) << fresh.message;
+  for (const IterationReport& r : fresh.history) EXPECT_FALSE(r.newton_gain_kept);
+  EXPECT_LE(result_->iterations, fresh.iterations);
+  EXPECT_NEAR(result_->continuous_cost, fresh.continuous_cost, kSameOptimum * fresh.continuous_cost);
+}
+
 TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   SolverOptions o;
-  applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, "
+  applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, newton_gain_reuse_ratio: 0, "
                           "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
                           "output_integration: {explicit_runge_kutta: false}, state_integration: {record_refinement: 10}}"),
                o, "test.yaml");
@@ -662,12 +792,13 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   EXPECT_DOUBLE_EQ(o.far_riccati_tolerance_scale, 3.0);
   EXPECT_DOUBLE_EQ(o.newton_start_descent, 0.2);
   EXPECT_DOUBLE_EQ(o.regulator_reuse_decrease, 0.0);
+  EXPECT_DOUBLE_EQ(o.newton_gain_reuse_ratio, 0.0);
   EXPECT_FALSE(o.output_integration.explicit_runge_kutta);
   EXPECT_TRUE(SolverOptions().output_integration.explicit_runge_kutta);  // the default
   for (const char* bad :
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
         "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}",
-        "{kept_regulator_trials: 0}"}) {
+        "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");

@@ -596,6 +596,68 @@ class DescentRiccati : public OdeSystem {
   std::vector<double> gain_times_, gain_values_;
 };
 
+// -r' = (A - B Ko)' r + a - Ko' b with Ko given (an earlier Newton Riccati's gain), and
+// vo = Ro^-1 (B' r + b): the affine term of a simplified Newton direction. Records
+// (Ko, vo) at every step end like DescentRiccati, for the forward pass.
+class DescentAffineTerm : public OdeSystem {
+ public:
+  DescentAffineTerm(DescentWeights& weights, const CubicSpline& gains)
+      : w_(weights), gains_(gains), nx_(weights.local().problem().model->numState()),
+        nu_(weights.local().problem().model->numInput()) {}
+  int dimension() const override { return nx_; }
+  bool rhs(double t, const Vector& r, Vector& rdot) override {
+    gainsAt(t, r);
+    const LocalModel& l = w_.local();
+    l.multiplyATranspose(r, ar_);
+    rdot = -ar_ - l.a;
+    rvo_.noalias() = w_.ro_diagonal().asDiagonal() * vo_;  // B'r + b
+    rdot.noalias() += ko_.transpose() * rvo_;
+    return true;
+  }
+  bool hasJacobian() const override { return true; }
+  bool jacobian(double t, const Vector& r, Eigen::Ref<Matrix> jac) override {
+    gainsAt(t, r);
+    const LocalModel& l = w_.local();
+    jac = -(l.A() - l.B() * ko_).transpose();
+    return true;
+  }
+  void onStep(double t, const Vector& r, bool) override {
+    if (!times_.empty() && t == times_.back()) return;
+    gainsAt(t, r);
+    times_.push_back(t);
+    values_.insert(values_.end(), ko_.data(), ko_.data() + ko_.size());
+    values_.insert(values_.end(), vo_.data(), vo_.data() + vo_.size());
+  }
+  /// The spline through (vec Ko, vo) at the recorded times (the pass runs backward).
+  CubicSpline takeGains() {
+    const int dim = nu_ * (nx_ + 1);
+    if (times_.size() > 1 && times_.front() > times_.back()) {
+      std::reverse(times_.begin(), times_.end());
+      reverseBlocks(values_, static_cast<size_t>(dim));
+    }
+    const Matrix values = Eigen::Map<const Matrix>(values_.data(), dim, static_cast<long>(times_.size()));
+    return CubicSpline(std::move(times_), values);
+  }
+
+ private:
+  /// Ko at t from the given spline, vo from r (local's linearization then at t).
+  void gainsAt(double t, const Vector& r) {
+    LocalModel& l = w_.local();
+    l.at(t);
+    gains_.evaluate(t, &packed_, nullptr, nullptr);
+    ko_ = Eigen::Map<const Matrix>(packed_.data(), nu_, nx_);
+    l.multiplyBTranspose(r, br_);
+    vo_.resize(nu_);
+    for (int i = 0; i < nu_; ++i) vo_[i] = (br_(i, 0) + l.b[i]) / w_.ro_diagonal()[i];
+  }
+  DescentWeights& w_;
+  const CubicSpline& gains_;
+  int nx_, nu_;
+  Vector packed_, vo_, rvo_;
+  Matrix ko_, ar_, br_;
+  std::vector<double> times_, values_;
+};
+
 // z' = A z + B v, v = -Ko z - vo with (Ko, vo) the Riccati pass's spline;
 // quadrature a'z + b'v. Records v and its rate at every step.
 class DescentState : public OdeSystem {
@@ -711,6 +773,29 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
   return outcomeOf(run, "costate");
 }
 
+namespace {
+/// The forward pass of a descent solve whose gains (Ko, vo) are in direction.gains:
+/// z, v and Dh . zeta = int a'z + b'v + r1' z(T). `backward` is the backward pass's outcome.
+LqOutcome solveDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator,
+                         DescentDirection& direction, const std::atomic<bool>* cancel, const Vector& r_end,
+                         const LqOutcome& backward) {
+  const MorphProblem& pb = local.problem();
+  DescentState state(local, direction.gains);
+  IntegratorSettings settings = options.riccati_integration;
+  settings.blow_up_bound = options.state_integration.blow_up_bound;
+  settings.report_every_step = options.state_integration.report_every_step;
+  settings.record_refinement = options.state_integration.record_refinement;
+  const IntegrationOutcome run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(pb.model->numState()),
+                                                      pb.grid, settings, &direction.z, cancel);
+  LqOutcome out = outcomeOf(run, "descent direction");
+  out.riccati_steps = backward.riccati_steps;
+  if (!out.ok) return out;
+  direction.v = std::move(state.v_out);
+  direction.descent = run.quadrature[0] + r_end.dot(run.final_state);
+  return out;
+}
+}  // namespace
+
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
                        DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps) {
   const MorphProblem& pb = local.problem();
@@ -735,20 +820,25 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;
-  // Forward: the direction and Dh . zeta.
-  const CubicSpline gains = riccati.takeGains();
-  DescentState state(local, gains);
-  settings.blow_up_bound = options.state_integration.blow_up_bound;
-  settings.report_every_step = options.state_integration.report_every_step;
-  settings.record_refinement = options.state_integration.record_refinement;
-  const long riccati_steps = out.riccati_steps;
-  run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(n), pb.grid, settings, &direction.z, cancel);
-  out = outcomeOf(run, "descent direction");
-  out.riccati_steps = riccati_steps;
+  direction.gains = riccati.takeGains();
+  return solveDirection(local, options, integrator, direction, cancel, r_end, out);
+}
+
+LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, const SolverOptions& options,
+                               CvodesIntegrator& integrator, DescentDirection& direction,
+                               const std::atomic<bool>* cancel) {
+  const MorphProblem& pb = local.problem();
+  local.at(pb.end_time);
+  const Vector r_end = local.cost().terminalGradient(local.x);
+  DescentWeights weights(local, false, false);
+  DescentAffineTerm affine(weights, gains);
+  IntegratorSettings settings = options.riccati_integration;
+  settings.report_every_step = true;
+  const IntegrationOutcome run = integrator.integrate(affine, pb.end_time, pb.start_time, r_end, {}, settings, nullptr, cancel);
+  LqOutcome out = outcomeOf(run, "simplified Newton affine term");
   if (!out.ok) return out;
-  direction.v = std::move(state.v_out);
-  direction.descent = run.quadrature[0] + r_end.dot(run.final_state);
-  return out;
+  direction.gains = affine.takeGains();
+  return solveDirection(local, options, integrator, direction, cancel, r_end, out);
 }
 
 }  // namespace marionette_morph

@@ -59,6 +59,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"steepest_iterations", setter(o.steepest_iterations)},
             {"steepest_metric", setter(o.steepest_metric)},
             {"newton_start_descent", setter(o.newton_start_descent)},
+            {"newton_gain_reuse_ratio", setter(o.newton_gain_reuse_ratio)},
             {"armijo_alpha", setter(o.armijo_alpha)},
             {"armijo_beta", setter(o.armijo_beta)},
             {"max_line_search_trials", setter(o.max_line_search_trials)},
@@ -102,6 +103,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
   if (!(o.newton_start_descent > 0)) throw MorphError(where + ".newton_start_descent: must be > 0");
   if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
+  if (!(o.newton_gain_reuse_ratio >= 0)) throw MorphError(where + ".newton_gain_reuse_ratio: must be >= 0");
   if (o.kept_regulator_trials < 1) throw MorphError(where + ".kept_regulator_trials: must be >= 1");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");

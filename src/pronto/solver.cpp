@@ -142,6 +142,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   // The relative tolerance result.cost was integrated at: an accepted trial's (looser far
   // from the optimum), or the state tolerance.
   double iterate_tolerance = options_.state_integration.relative_tolerance;
+  // The feedback gain of the last Newton direction, if it took a full step.
+  std::optional<CubicSpline> kept_newton_gain;
   for (int iteration = 0;; ++iteration) {
     IterationReport report;
     report.iteration = iteration;
@@ -249,7 +251,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.regulator_s = lap();
     // 2. Descent direction: Newton when allowed, with fall-back.
     DescentDirection direction;
-    bool have_direction = false;
+    bool have_direction = false, fresh_newton = false;
     // The steepest direction, computed here unless the side thread has.
     const bool steepest_on_side = !side_iterate.x.empty();
     auto solveSteepest = [&] {
@@ -264,7 +266,26 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
         report.note += text;
       }
     }
-    if (try_newton) {
+    // Simplified Newton: after a full Newton step in the quadratic phase the previous
+    // direction's feedback gain still fits (the iterate moved little), so only the affine
+    // term is solved about the new iterate (SolverOptions::newton_gain_reuse_ratio); if
+    // that is not a descent direction, a fresh Newton one is computed.
+    bool gain_kept = false;
+    if (try_newton && kept_newton_gain) {
+      lq = solveDescentWithGain(local, *kept_newton_gain, options_, integrator, direction, cancel);
+      if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
+      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
+        gain_kept = have_direction = true;
+        report.method = DescentMethod::kNewton;
+        report.newton_gain_kept = true;
+        appendNote(report, "Newton with the last iteration's feedback gain");
+      } else {
+        appendNote(report, lq.ok ? "the last Newton gain kept gave no descent direction: a fresh one"
+                                 : lq.message + ": a fresh Newton direction");
+      }
+    }
+    kept_newton_gain.reset();
+    if (try_newton && !gain_kept) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
       if (lq.ok) {
@@ -278,6 +299,7 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
         have_direction = true;
         report.method = DescentMethod::kNewton;
+        fresh_newton = true;
       } else {
         appendNote(report, lq.ok ? "Newton direction was not a descent direction" : lq.message);
         // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
@@ -513,6 +535,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     }
     report.step = gamma;
     report.line_search_s = lap();
+    // A full fresh Newton step in the quadratic phase: its gain serves the next direction.
+    if (fresh_newton && gamma == 1.0 && !result.history.empty() &&
+        std::abs(direction.descent) < options_.newton_gain_reuse_ratio * std::abs(result.history.back().descent))
+      kept_newton_gain = std::move(direction.gains);
     emit();
     linearized.reset();  // it refers to the iterate being replaced
     // Full steps that lowered the cost by little since the regulator was built moved

@@ -27,6 +27,17 @@ struct SolverOptions {
   /// the morph; its first Newton success came at 0.06 h; the puppet's windows' first
   /// attempts, which failed, came at 0.18 h and 0.88 h). 0.2 gave the arm the same path, 0.05 one iteration more.
   double newton_start_descent = 0.1;
+  /// Simplified Newton: after a full Newton step whose |Dh.zeta| fell below this fraction
+  /// of the previous iteration's (the Newton model then fits: the quadratic phase), the
+  /// next Newton direction keeps that step's feedback gain Ko and solves only the LQ
+  /// solution's affine term about the new iterate (no costate, Newton terms or Riccati
+  /// pass: the arm's iteration 11, 8 ms against 35 ms, Dh.zeta -1.61e-4 against the fresh
+  /// direction's -1.65e-4; -5.2 % of the morph's instructions, the same 12 iterations).
+  /// Kept only once, and a direction that is not a descent one is computed afresh. With
+  /// any full Newton step (no ratio) the robustness sweep's noisy and fast motions took
+  /// 1 to 5 iterations more (their Newton phases converge slowly, the kept gain was stale);
+  /// with 0.1, none. 0 turns it off.
+  double newton_gain_reuse_ratio = 0.1;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
   std::string steepest_metric = "cost";

@@ -44,6 +44,9 @@ struct IterationReport {
   std::string note;        ///< why Newton fell back, if it did
   /// The regulator was the previous iteration's (SolverOptions::regulator_reuse_decrease).
   bool regulator_kept = false;
+  /// A Newton direction with the previous (Newton) iteration's feedback gain kept: no
+  /// costate, Newton terms or Riccati pass this iteration (SolverOptions::newton_gain_reuse).
+  bool newton_gain_kept = false;
   /// Knot spacing (s) of the linearization this iteration used: far_linearization_spacing
   /// while far from the optimum, else linearization_spacing (SolverOptions).
   double linearization_spacing = 0.0;
