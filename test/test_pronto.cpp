@@ -756,7 +756,8 @@ TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeas
 
 TEST_F(WavingResult, ANewtonGainIsKeptOnlyAfterAFullNewtonStepInTheQuadraticPhase) {
   // SolverOptions::newton_gain_reuse_ratio: kept for the next iteration after a fresh
-  // Newton step of gamma = 1 whose |Dh.zeta| fell below that fraction of the one before.
+  // Newton step of gamma = 1 whose |Dh.zeta| fell below that fraction of the one before,
+  // its direction taken only within newton_gain_reuse_within x the tolerance.
   const auto& h = result_->history;
   const double ratio = waving_->config.options.newton_gain_reuse_ratio;
   ASSERT_GT(ratio, 0.0);  // else this test says nothing
@@ -771,6 +772,9 @@ TEST_F(WavingResult, ANewtonGainIsKeptOnlyAfterAFullNewtonStepInTheQuadraticPhas
     EXPECT_EQ(h[k - 1].step, 1.0) << "iteration " << k;
     EXPECT_LT(std::abs(h[k - 1].descent), ratio * std::abs(h[k - 2].descent)) << "iteration " << k;
     EXPECT_LT(h[k].descent, 0.0) << "iteration " << k;
+    EXPECT_LE(std::abs(h[k].descent),
+              waving_->config.options.newton_gain_reuse_within * waving_->config.options.tolerance * h[k].cost)
+        << "iteration " << k;
   }
   EXPECT_EQ(kept, 1);  // the arm's last Newton iteration (measured: 11)
   // Without it: the same iterations (a fresh Newton Riccati at iteration 11), the same optimum.
@@ -779,11 +783,23 @@ TEST_F(WavingResult, ANewtonGainIsKeptOnlyAfterAFullNewtonStepInTheQuadraticPhas
   for (const IterationReport& r : fresh.history) EXPECT_FALSE(r.newton_gain_kept);
   EXPECT_LE(result_->iterations, fresh.iterations);
   EXPECT_NEAR(result_->continuous_cost, fresh.continuous_cost, kSameOptimum * fresh.continuous_cost);
+  // A kept gain's direction that does not promise the last step (here: within 0.5x the
+  // tolerance; the arm's is 4x) is replaced by a fresh one, and the note says why.
+  const SolverResult strict = solveOnOneThread(*waving_, [](SolverOptions& o) { o.newton_gain_reuse_within = 0.5; });
+  ASSERT_EQ(strict.status, SolverStatus::kConverged) << strict.message;
+  int replaced = 0;
+  for (const IterationReport& r : strict.history) {
+    EXPECT_FALSE(r.newton_gain_kept);
+    replaced += r.note.find("more than 0.5 x the tolerance: a fresh one") != std::string::npos;
+  }
+  EXPECT_EQ(replaced, 1);
+  EXPECT_EQ(strict.iterations, fresh.iterations);
+  EXPECT_NEAR(strict.continuous_cost, fresh.continuous_cost, kSameOptimum * fresh.continuous_cost);
 }
 
 TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   SolverOptions o;
-  applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, newton_gain_reuse_ratio: 0, "
+  applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, newton_gain_reuse_ratio: 0, newton_gain_reuse_within: 3, "
                           "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
                           "output_integration: {explicit_runge_kutta: false}, state_integration: {record_refinement: 10}}"),
                o, "test.yaml");
@@ -793,12 +809,13 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   EXPECT_DOUBLE_EQ(o.newton_start_descent, 0.2);
   EXPECT_DOUBLE_EQ(o.regulator_reuse_decrease, 0.0);
   EXPECT_DOUBLE_EQ(o.newton_gain_reuse_ratio, 0.0);
+  EXPECT_DOUBLE_EQ(o.newton_gain_reuse_within, 3.0);
   EXPECT_FALSE(o.output_integration.explicit_runge_kutta);
   EXPECT_TRUE(SolverOptions().output_integration.explicit_runge_kutta);  // the default
   for (const char* bad :
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
         "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}",
-        "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}"}) {
+        "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}", "{newton_gain_reuse_within: -1}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");

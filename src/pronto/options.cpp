@@ -60,6 +60,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"steepest_metric", setter(o.steepest_metric)},
             {"newton_start_descent", setter(o.newton_start_descent)},
             {"newton_gain_reuse_ratio", setter(o.newton_gain_reuse_ratio)},
+            {"newton_gain_reuse_within", setter(o.newton_gain_reuse_within)},
             {"armijo_alpha", setter(o.armijo_alpha)},
             {"armijo_beta", setter(o.armijo_beta)},
             {"max_line_search_trials", setter(o.max_line_search_trials)},
@@ -104,6 +105,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.newton_start_descent > 0)) throw MorphError(where + ".newton_start_descent: must be > 0");
   if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
   if (!(o.newton_gain_reuse_ratio >= 0)) throw MorphError(where + ".newton_gain_reuse_ratio: must be >= 0");
+  if (!(o.newton_gain_reuse_within >= 0)) throw MorphError(where + ".newton_gain_reuse_within: must be >= 0");
   if (o.kept_regulator_trials < 1) throw MorphError(where + ".kept_regulator_trials: must be >= 1");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");

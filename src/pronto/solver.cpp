@@ -274,14 +274,25 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     if (try_newton && kept_newton_gain) {
       lq = solveDescentWithGain(local, *kept_newton_gain, options_, integrator, direction, cancel);
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
-      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
+      // Its step contracts |Dh.zeta| less than a fresh Newton step: used only where it
+      // promises to be the last one (SolverOptions::newton_gain_reuse_within).
+      const bool last_step =
+          std::abs(direction.descent) <= options_.newton_gain_reuse_within * options_.tolerance * std::abs(result.cost);
+      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent)) && last_step) {
         gain_kept = have_direction = true;
         report.method = DescentMethod::kNewton;
         report.newton_gain_kept = true;
         appendNote(report, "Newton with the last iteration's feedback gain");
       } else {
-        appendNote(report, lq.ok ? "the last Newton gain kept gave no descent direction: a fresh one"
-                                 : lq.message + ": a fresh Newton direction");
+        char text[200];
+        if (!lq.ok)
+          std::snprintf(text, sizeof text, "%s: a fresh Newton direction", lq.message.c_str());
+        else if (direction.descent >= 0.0 && !within_tolerance(direction.descent))
+          std::snprintf(text, sizeof text, "the last Newton gain kept gave no descent direction: a fresh one");
+        else
+          std::snprintf(text, sizeof text, "the last Newton gain kept: |Dh.zeta| %.2g, more than %g x the tolerance: a fresh one",
+                        std::abs(direction.descent), options_.newton_gain_reuse_within);
+        appendNote(report, text);
       }
     }
     kept_newton_gain.reset();

@@ -38,6 +38,10 @@ struct SolverOptions {
   /// 1 to 5 iterations more (their Newton phases converge slowly, the kept gain was stale);
   /// with 0.1, none. 0 turns it off.
   double newton_gain_reuse_ratio = 0.1;
+  /// ... and its direction is taken only if its |Dh.zeta| is within this multiple of the
+  /// tolerance (times h): the step it makes should be the last one. Its step contracts
+  /// |Dh.zeta| by about 0.05 to 0.2 (measured), a fresh Newton step by far more.
+  double newton_gain_reuse_within = 10.0;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
   std::string steepest_metric = "cost";
