@@ -291,32 +291,22 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
     return step;
   };
   q = x.head(nq);
-  // Simplified Gauss-Newton: one Jacobian while the residual keeps falling fast (the
-  // corrections inside an integration are tiny), refreshed when it does not.
+  // Gauss-Newton with the Jacobian at every iterate: the pass that checks a corrected q
+  // also gives the Jacobian the velocity projection needs there (a simplified iteration
+  // with the first Jacobian took a third kinematics pass for it: inside an integration
+  // one correction nearly always suffices).
   stringResiduals(model, q, q, &phi, nullptr, &jac);
-  bool jacobian_at_q = true, converged = false;
+  bool converged = false;
   for (int it = 0; it < max_iterations; ++it) {
-    const double before = phi.lpNorm<Eigen::Infinity>();
-    if (before <= tolerance) {
+    if (phi.lpNorm<Eigen::Infinity>() <= tolerance) {
       converged = true;
       break;
     }
     q.head(nd) -= correction(phi);
-    // Full Gauss-Newton while far off (quadratic convergence), simplified near: the
-    // Jacobian is refreshed at the new q far off, or when the residual stalls.
-    jacobian_at_q = before > 1e-6;
-    stringResiduals(model, q, q, &phi, nullptr, jacobian_at_q ? &jac : nullptr);
-    if (!jacobian_at_q && phi.lpNorm<Eigen::Infinity>() > 0.1 * before) {
-      stringResiduals(model, q, q, nullptr, nullptr, &jac);
-      jacobian_at_q = true;
-    }
-    if (jacobian_at_q) factorized = false;
-  }
-  if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
-  if (!jacobian_at_q) {  // the configuration moved: the velocity constraint needs its Jacobian
-    stringResiduals(model, q, q, nullptr, nullptr, &jac);
+    stringResiduals(model, q, q, &phi, nullptr, &jac);
     factorized = false;
   }
+  if (!converged && phi.lpNorm<Eigen::Infinity>() > tolerance) return false;
   x.head(nq) = q;
   auto qd = x.tail(nq);
   phi_dot.noalias() = jac * qd;
