@@ -263,7 +263,13 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
   bool factorized = false;
   auto correction = [&](const Vector& residual) -> const Vector& {  // J_d' (J_d J_d')^-1 residual
     if (!factorized) {
-      normal.noalias() = jac.leftCols(nd) * jac.leftCols(nd).transpose();
+      normal.resize(ns, ns);  // J_d J_d' (lower triangle), in plain loops like the rest
+      for (int j = 0; j < ns; ++j)
+        for (int i = j; i < ns; ++i) {
+          double sum = 0.0;
+          for (int c = 0; c < nd; ++c) sum += jac(i, c) * jac(j, c);
+          normal(i, j) = sum;
+        }
       const double floor = 1e-14 * std::max(normal.diagonal().maxCoeff(), 1e-300);
       for (int j = 0; j < ns; ++j) {
         double pivot = normal(j, j);
@@ -287,7 +293,9 @@ bool projectOntoConstraints(const Model& model, Vector& x, double tolerance, int
       for (int k = i + 1; k < ns; ++k) multiplier[i] -= normal(k, i) * multiplier[k];
       multiplier[i] = normal(i, i) > 0.0 ? multiplier[i] / normal(i, i) : 0.0;
     }
-    step.noalias() = jac.leftCols(nd).transpose() * multiplier;
+    step.setZero(nd);
+    for (int i = 0; i < ns; ++i)
+      for (int c = 0; c < nd; ++c) step[c] += jac(i, c) * multiplier[i];
     return step;
   };
   q = x.head(nq);
