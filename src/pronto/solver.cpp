@@ -142,7 +142,8 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   // The relative tolerance result.cost was integrated at: an accepted trial's (looser far
   // from the optimum), or the state tolerance.
   double iterate_tolerance = options_.state_integration.relative_tolerance;
-  // The feedback gain of the last Newton direction, if it took a full step.
+  // The feedback gain of the last fresh Newton direction, if it took a full step in the
+  // quadratic phase (SolverOptions::newton_gain_reuse_ratio): for the next iteration only.
   std::optional<CubicSpline> kept_newton_gain;
   for (int iteration = 0;; ++iteration) {
     IterationReport report;

@@ -45,7 +45,7 @@ struct IterationReport {
   /// The regulator was the previous iteration's (SolverOptions::regulator_reuse_decrease).
   bool regulator_kept = false;
   /// A Newton direction with the previous (Newton) iteration's feedback gain kept: no
-  /// costate, Newton terms or Riccati pass this iteration (SolverOptions::newton_gain_reuse).
+  /// costate, Newton terms or Riccati pass this iteration (SolverOptions::newton_gain_reuse_ratio).
   bool newton_gain_kept = false;
   /// Knot spacing (s) of the linearization this iteration used: far_linearization_spacing
   /// while far from the optimum, else linearization_spacing (SolverOptions).
