@@ -36,7 +36,8 @@ struct SolverOptions {
   /// Kept only once, and a direction that is not a descent one is computed afresh. With
   /// any full Newton step (no ratio) the robustness sweep's noisy and fast motions took
   /// 1 to 5 iterations more (their Newton phases converge slowly, the kept gain was stale);
-  /// with 0.1, none. 0 turns it off.
+  /// with 0.1 (and newton_gain_reuse_within) only the tiny-cost one, 5 -> 6 at its
+  /// integration noise. 0 turns it off.
   double newton_gain_reuse_ratio = 0.1;
   /// ... and its direction is taken only if its |Dh.zeta| is within this multiple of the
   /// tolerance (times h): the step it makes should be the last one. Its step contracts
