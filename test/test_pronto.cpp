@@ -652,15 +652,16 @@ TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
 }
 
 /// A Newton direction about `local` (costate, Newton terms, Newton Riccati), as the solver
-/// computes it.
-DescentDirection newtonDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator) {
+/// computes it, and its gains (Ko, vo).
+DescentDirection newtonDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator,
+                                 CubicSpline* gains = nullptr) {
   FeedbackGain regulator;
   EXPECT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
   DenseTrajectory costate;
   EXPECT_TRUE(solveCostate(local, regulator, options, integrator, costate, nullptr).ok);
   local.tabulateNewtonTerms(costate, options.newton_table_spacing, 1);
   DescentDirection direction;
-  const LqOutcome lq = solveDescent(local, true, options, integrator, direction, nullptr);
+  const LqOutcome lq = solveDescent(local, true, options, integrator, direction, nullptr, 0, gains);
   EXPECT_TRUE(lq.ok) << lq.message;
   return direction;
 }
@@ -694,10 +695,11 @@ TEST(Newton, TheNewtonGainKeptAtItsOwnIterateGivesTheNewtonDirection) {
   options.riccati_integration.absolute_tolerance = 1e-11;
   CvodesIntegrator integrator;
   LocalModel local(w.problem, near.trajectory, 1, options.linearization_spacing);
-  const DescentDirection newton = newtonDirection(local, options, integrator);
+  CubicSpline gains;
+  const DescentDirection newton = newtonDirection(local, options, integrator, &gains);
   ASSERT_LT(newton.descent, 0.0);
   DescentDirection kept;
-  const LqOutcome lq = solveDescentWithGain(local, newton.gains, options, integrator, kept, nullptr);
+  const LqOutcome lq = solveDescentWithGain(local, gains, options, integrator, kept, nullptr);
   ASSERT_TRUE(lq.ok) << lq.message;
   const double dz = maxDifference(kept.z, newton.z, w.problem.grid) / maxNorm(newton.z, w.problem.grid);
   const double dv = maxDifference(kept.v, newton.v, w.problem.grid) / maxNorm(newton.v, w.problem.grid);
@@ -720,7 +722,8 @@ TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeas
   ASSERT_EQ(near.iterations, 10) << near.message;
   CvodesIntegrator integrator;
   LocalModel here(w.problem, near.trajectory, 1, options.linearization_spacing);
-  const DescentDirection step = newtonDirection(here, options, integrator);
+  CubicSpline step_gains;
+  const DescentDirection step = newtonDirection(here, options, integrator, &step_gains);
   FeedbackGain regulator;
   ASSERT_TRUE(solveRegulator(here, options, integrator, regulator, nullptr).ok);
   const Curve full{&near.trajectory.x, &near.trajectory.u, &step.z, &step.v, 1.0};
@@ -730,7 +733,7 @@ TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeas
 
   LocalModel there(w.problem, next.trajectory, 1, options.linearization_spacing);
   DescentDirection kept;
-  ASSERT_TRUE(solveDescentWithGain(there, step.gains, options, integrator, kept, nullptr).ok);
+  ASSERT_TRUE(solveDescentWithGain(there, step_gains, options, integrator, kept, nullptr).ok);
   const DescentDirection fresh = newtonDirection(there, options, integrator);
   std::printf("at the next iterate: Dh.zeta with the kept gain %.6e, fresh Newton %.6e (this one %.6e)\n",
               kept.descent, fresh.descent, step.descent);

@@ -82,6 +82,7 @@ Vector CubicSpline::operator()(double t) const {
 }
 
 void SplineBuilder::add(double t, const Eigen::Ref<const Vector>& value) {
+  if (!times_.empty() && t == times_.back()) return;
   times_.push_back(t);
   values_.insert(values_.end(), value.data(), value.data() + dimension_);
 }

@@ -531,6 +531,18 @@ class DescentWeights {
   Vector ro_inv_, ro_diagonal_;
 };
 
+/// The descent gains' record: (vec Ko, vo), nu (nx + 1) channels.
+int gainChannels(const LocalModel& local) {
+  return local.problem().model->numInput() * (local.problem().model->numState() + 1);
+}
+void addGains(SplineBuilder& record, double t, const Matrix& ko, const Vector& vo) {
+  thread_local Vector sample;
+  sample.resize(ko.size() + vo.size());
+  sample.head(ko.size()) = Eigen::Map<const Vector>(ko.data(), ko.size());
+  sample.tail(vo.size()) = vo;
+  record.add(t, sample);
+}
+
 // -P' = A'P + PA - (PB + So) Ro^-1 (B'P + So') + Qo,  -r' = (A - B Ko)' r + a - Ko' b.
 // Records what the forward pass needs, (Ko, vo), at every step, for a C2 cubic spline
 // through them: the forward pass then evaluates a spline of nu (nx + 1) channels per
@@ -540,25 +552,14 @@ class DescentWeights {
 class DescentRiccati : public OdeSystem {
  public:
   explicit DescentRiccati(DescentWeights& weights)
-      : w_(weights), n_(weights.local().problem().model->numState()) {}
+      : gains(gainChannels(weights.local())), w_(weights), n_(weights.local().problem().model->numState()) {}
   void onStep(double t, const Vector& y, bool) override {
-    if (!gain_times_.empty() && t == gain_times_.back()) return;
     w_.at(t);
     w_.gains(y, ko_, vo_);
-    gain_times_.push_back(t);
-    gain_values_.insert(gain_values_.end(), ko_.data(), ko_.data() + ko_.size());
-    gain_values_.insert(gain_values_.end(), vo_.data(), vo_.data() + vo_.size());
+    addGains(gains, t, ko_, vo_);
   }
-  /// The spline through (vec Ko, vo) at the recorded times (the pass runs backward).
-  CubicSpline takeGains() {
-    const int dim = static_cast<int>(ko_.size() + vo_.size());
-    if (gain_times_.size() > 1 && gain_times_.front() > gain_times_.back()) {
-      std::reverse(gain_times_.begin(), gain_times_.end());
-      reverseBlocks(gain_values_, static_cast<size_t>(dim));
-    }
-    const Matrix values = Eigen::Map<const Matrix>(gain_values_.data(), dim, static_cast<long>(gain_times_.size()));
-    return CubicSpline(std::move(gain_times_), values);
-  }
+  /// (vec Ko, vo) at the pass's step ends.
+  SplineBuilder gains;
   int dimension() const override { return w_.packed() + n_; }
   bool rhs(double t, const Vector& y, Vector& ydot) override {
     w_.at(t);
@@ -593,7 +594,6 @@ class DescentRiccati : public OdeSystem {
   Matrix ko_, ap_, ar_;
   Vector vo_, rvo_;
   RiccatiRateWorkspace rate_workspace_;
-  std::vector<double> gain_times_, gain_values_;
 };
 
 // -r' = (A - B Ko)' r + a - Ko' b with Ko given (an earlier Newton Riccati's gain), and
@@ -601,16 +601,16 @@ class DescentRiccati : public OdeSystem {
 // (Ko, vo) at every step end like DescentRiccati, for the forward pass.
 class DescentAffineTerm : public OdeSystem {
  public:
-  DescentAffineTerm(DescentWeights& weights, const CubicSpline& gains)
-      : w_(weights), gains_(gains), nx_(weights.local().problem().model->numState()),
-        nu_(weights.local().problem().model->numInput()) {}
+  DescentAffineTerm(DescentWeights& weights, const CubicSpline& kept)
+      : gains(gainChannels(weights.local())), w_(weights), kept_(kept),
+        nx_(weights.local().problem().model->numState()), nu_(weights.local().problem().model->numInput()) {}
   int dimension() const override { return nx_; }
   bool rhs(double t, const Vector& r, Vector& rdot) override {
     gainsAt(t, r);
     const LocalModel& l = w_.local();
     l.multiplyATranspose(r, ar_);
     rdot = -ar_ - l.a;
-    rvo_.noalias() = w_.ro_diagonal().asDiagonal() * vo_;  // B'r + b
+    rvo_.noalias() = w_.ro_diagonal().asDiagonal() * vo_;  // B'r + b, as in DescentRiccati::rhs
     rdot.noalias() += ko_.transpose() * rvo_;
     return true;
   }
@@ -622,40 +622,27 @@ class DescentAffineTerm : public OdeSystem {
     return true;
   }
   void onStep(double t, const Vector& r, bool) override {
-    if (!times_.empty() && t == times_.back()) return;
     gainsAt(t, r);
-    times_.push_back(t);
-    values_.insert(values_.end(), ko_.data(), ko_.data() + ko_.size());
-    values_.insert(values_.end(), vo_.data(), vo_.data() + vo_.size());
+    addGains(gains, t, ko_, vo_);
   }
-  /// The spline through (vec Ko, vo) at the recorded times (the pass runs backward).
-  CubicSpline takeGains() {
-    const int dim = nu_ * (nx_ + 1);
-    if (times_.size() > 1 && times_.front() > times_.back()) {
-      std::reverse(times_.begin(), times_.end());
-      reverseBlocks(values_, static_cast<size_t>(dim));
-    }
-    const Matrix values = Eigen::Map<const Matrix>(values_.data(), dim, static_cast<long>(times_.size()));
-    return CubicSpline(std::move(times_), values);
-  }
+  /// (vec Ko, vo) at the pass's step ends.
+  SplineBuilder gains;
 
  private:
-  /// Ko at t from the given spline, vo from r (local's linearization then at t).
+  /// Ko at t from the kept spline, vo = Ro^-1 (B'r + b) (local's linearization then at t).
   void gainsAt(double t, const Vector& r) {
     LocalModel& l = w_.local();
     l.at(t);
-    gains_.evaluate(t, &packed_, nullptr, nullptr);
+    kept_.evaluate(t, &packed_, nullptr, nullptr);
     ko_ = Eigen::Map<const Matrix>(packed_.data(), nu_, nx_);
     l.multiplyBTranspose(r, br_);
-    vo_.resize(nu_);
-    for (int i = 0; i < nu_; ++i) vo_[i] = (br_(i, 0) + l.b[i]) / w_.ro_diagonal()[i];
+    vo_ = (br_.col(0) + l.b).cwiseQuotient(w_.ro_diagonal());
   }
   DescentWeights& w_;
-  const CubicSpline& gains_;
+  const CubicSpline& kept_;
   int nx_, nu_;
   Vector packed_, vo_, rvo_;
   Matrix ko_, ar_, br_;
-  std::vector<double> times_, values_;
 };
 
 // z' = A z + B v, v = -Ko z - vo with (Ko, vo) the Riccati pass's spline;
@@ -774,13 +761,13 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
 }
 
 namespace {
-/// The forward pass of a descent solve whose gains (Ko, vo) are in direction.gains:
+/// The forward pass of a descent solve with the gains (Ko, vo) of its backward pass:
 /// z, v and Dh . zeta = int a'z + b'v + r1' z(T). `backward` is the backward pass's outcome.
-LqOutcome solveDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator,
-                         DescentDirection& direction, const std::atomic<bool>* cancel, const Vector& r_end,
-                         const LqOutcome& backward) {
+LqOutcome solveDirection(LocalModel& local, const CubicSpline& gains, const SolverOptions& options,
+                         CvodesIntegrator& integrator, DescentDirection& direction, const std::atomic<bool>* cancel,
+                         const Vector& r_end, const LqOutcome& backward) {
   const MorphProblem& pb = local.problem();
-  DescentState state(local, direction.gains);
+  DescentState state(local, gains);
   IntegratorSettings settings = options.riccati_integration;
   settings.blow_up_bound = options.state_integration.blow_up_bound;
   settings.report_every_step = options.state_integration.report_every_step;
@@ -797,7 +784,8 @@ LqOutcome solveDirection(LocalModel& local, const SolverOptions& options, Cvodes
 }  // namespace
 
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options, CvodesIntegrator& integrator,
-                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps) {
+                       DescentDirection& direction, const std::atomic<bool>* cancel, long max_riccati_steps,
+                       CubicSpline* gains) {
   const MorphProblem& pb = local.problem();
   const int n = pb.model->numState();
   local.at(pb.end_time);
@@ -820,8 +808,10 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;
-  direction.gains = riccati.takeGains();
-  return solveDirection(local, options, integrator, direction, cancel, r_end, out);
+  CubicSpline own_gains;
+  CubicSpline& spline = gains ? *gains : own_gains;
+  spline = riccati.gains.build();
+  return solveDirection(local, spline, options, integrator, direction, cancel, r_end, out);
 }
 
 LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, const SolverOptions& options,
@@ -837,8 +827,7 @@ LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, cons
   const IntegrationOutcome run = integrator.integrate(affine, pb.end_time, pb.start_time, r_end, {}, settings, nullptr, cancel);
   LqOutcome out = outcomeOf(run, "simplified Newton affine term");
   if (!out.ok) return out;
-  direction.gains = affine.takeGains();
-  return solveDirection(local, options, integrator, direction, cancel, r_end, out);
+  return solveDirection(local, affine.gains.build(), options, integrator, direction, cancel, r_end, out);
 }
 
 }  // namespace marionette_morph

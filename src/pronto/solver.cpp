@@ -252,7 +252,13 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.regulator_s = lap();
     // 2. Descent direction: Newton when allowed, with fall-back.
     DescentDirection direction;
-    bool have_direction = false, fresh_newton = false;
+    bool have_direction = false;
+    CubicSpline newton_gains;  // of a fresh Newton direction, for the next iteration
+    // A descent direction, or at the optimum one whose Dh.zeta within the tolerance has
+    // either sign (its round-off): that is convergence, not a failed direction.
+    auto usable = [&](const LqOutcome& outcome) {
+      return outcome.ok && (direction.descent < 0.0 || within_tolerance(direction.descent));
+    };
     // The steepest direction, computed here unless the side thread has.
     const bool steepest_on_side = !side_iterate.x.empty();
     auto solveSteepest = [&] {
@@ -271,7 +277,6 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     // direction's feedback gain still fits (the iterate moved little), so only the affine
     // term is solved about the new iterate (SolverOptions::newton_gain_reuse_ratio); if
     // that is not a descent direction, a fresh Newton one is computed.
-    bool gain_kept = false;
     if (try_newton && kept_newton_gain) {
       lq = solveDescentWithGain(local, *kept_newton_gain, options_, integrator, direction, cancel);
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
@@ -279,39 +284,34 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
       // promises to be the last one (SolverOptions::newton_gain_reuse_within).
       const bool last_step =
           std::abs(direction.descent) <= options_.newton_gain_reuse_within * options_.tolerance * std::abs(result.cost);
-      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent)) && last_step) {
-        gain_kept = have_direction = true;
+      if (usable(lq) && last_step) {
+        have_direction = report.newton_gain_kept = true;
         report.method = DescentMethod::kNewton;
-        report.newton_gain_kept = true;
         appendNote(report, "Newton with the last iteration's feedback gain");
+      } else if (!usable(lq)) {
+        appendNote(report, lq.ok ? "the last Newton gain kept gave no descent direction: a fresh one"
+                                 : lq.message + ": a fresh Newton direction");
       } else {
         char text[200];
-        if (!lq.ok)
-          std::snprintf(text, sizeof text, "%s: a fresh Newton direction", lq.message.c_str());
-        else if (direction.descent >= 0.0 && !within_tolerance(direction.descent))
-          std::snprintf(text, sizeof text, "the last Newton gain kept gave no descent direction: a fresh one");
-        else
-          std::snprintf(text, sizeof text, "the last Newton gain kept: |Dh.zeta| %.2g, more than %g x the tolerance: a fresh one",
-                        std::abs(direction.descent), options_.newton_gain_reuse_within);
+        std::snprintf(text, sizeof text, "the last Newton gain kept: |Dh.zeta| %.2g, more than %g x the tolerance: a fresh one",
+                      std::abs(direction.descent), options_.newton_gain_reuse_within);
         appendNote(report, text);
       }
     }
     kept_newton_gain.reset();
-    if (try_newton && !gain_kept) {
+    if (try_newton && !have_direction) {
       DenseTrajectory costate;
       lq = solveCostate(local, regulator, options_, integrator, costate, cancel);
       if (lq.ok) {
         local.tabulateNewtonTerms(costate, options_.newton_table_spacing, options_.threads);
         lq = solveDescent(local, true, options_, integrator, direction, cancel,
-                          static_cast<long>(options_.newton_riccati_step_factor * steepest_riccati_steps));
+                          static_cast<long>(options_.newton_riccati_step_factor * steepest_riccati_steps),
+                          &newton_gains);
       }
       if (lq.cancelled) return finish(SolverStatus::kCancelled, "cancelled");
-      // At the optimum a Newton Dh.zeta within the tolerance may have either sign (its
-      // round-off): that is convergence, not a failed direction.
-      if (lq.ok && (direction.descent < 0.0 || within_tolerance(direction.descent))) {
+      if (usable(lq)) {
         have_direction = true;
         report.method = DescentMethod::kNewton;
-        fresh_newton = true;
       } else {
         appendNote(report, lq.ok ? "Newton direction was not a descent direction" : lq.message);
         // A failed attempt costs a Riccati solve: wait 1, 2, 4, ... iterations, and until
@@ -548,9 +548,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     report.step = gamma;
     report.line_search_s = lap();
     // A full fresh Newton step in the quadratic phase: its gain serves the next direction.
+    const bool fresh_newton = report.method == DescentMethod::kNewton && !report.newton_gain_kept;
     if (fresh_newton && gamma == 1.0 && !result.history.empty() &&
         std::abs(direction.descent) < options_.newton_gain_reuse_ratio * std::abs(result.history.back().descent))
-      kept_newton_gain = std::move(direction.gains);
+      kept_newton_gain = std::move(newton_gains);
     emit();
     linearized.reset();  // it refers to the iterate being replaced
     // Full steps that lowered the cost by little since the regulator was built moved

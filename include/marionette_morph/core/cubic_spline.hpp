@@ -42,6 +42,8 @@ class CubicSpline {
 class SplineBuilder {
  public:
   explicit SplineBuilder(int dimension) : dimension_(dimension) {}
+  /// Adds a sample; one at the same time as the last one added is ignored (an
+  /// integrator can report a time twice: a step end that is also a requested time).
   void add(double t, const Eigen::Ref<const Vector>& value);
   CubicSpline build() const;
 

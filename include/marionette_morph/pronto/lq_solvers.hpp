@@ -130,19 +130,18 @@ LqOutcome solveCostate(LocalModel& local, const FeedbackGain& regulator, const S
 struct DescentDirection {
   DenseTrajectory z, v;
   double descent = 0.0;  ///< Dh . zeta
-  /// The LQ solution's gains (vec Ko, vo) (nu (nx + 1) channels) in time, as the forward
-  /// pass used them: a later simplified Newton direction reuses a Newton one's Ko.
-  CubicSpline gains;
 };
 /// `max_riccati_steps` > 0 caps the Riccati pass's steps (a Newton model that is not
 /// positive definite shows as a Riccati that stiffens on its way to a conjugate point).
+/// `gains`, if given, receives the LQ solution's gains (vec Ko, vo; nu (nx + 1) channels)
+/// in time, as the forward pass used them: for a later simplified Newton direction.
 LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& options,
                        CvodesIntegrator& integrator, DescentDirection& direction,
-                       const std::atomic<bool>* cancel, long max_riccati_steps = 0);
+                       const std::atomic<bool>* cancel, long max_riccati_steps = 0, CubicSpline* gains = nullptr);
 
 /// A simplified Newton direction: the descent LQ solution with the feedback gain Ko of
-/// `gains` (an earlier Newton direction's, about a nearby iterate) kept instead of a new
-/// Riccati pass; only the affine term -r' = (A - B Ko)' r + a - Ko' b, r(T) = r1, with
+/// `gains` (solveDescent's, of an earlier Newton direction about a nearby iterate) kept
+/// instead of a new Riccati pass; only the affine term -r' = (A - B Ko)' r + a - Ko' b, r(T) = r1, with
 /// vo = Ro^-1 (B' r + b), is solved about `local`, then the forward pass. Its Dh . zeta
 /// is exact for the direction it returns (which is not the exact Newton direction).
 LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, const SolverOptions& options,

@@ -41,7 +41,8 @@ struct SolverOptions {
   double newton_gain_reuse_ratio = 0.1;
   /// ... and its direction is taken only if its |Dh.zeta| is within this multiple of the
   /// tolerance (times h): the step it makes should be the last one. Its step contracts
-  /// |Dh.zeta| by about 0.05 to 0.2 (measured), a fresh Newton step by far more.
+  /// |Dh.zeta| by 0.04 to 0.18 (the 10, 40 and 80 s waving morphs), a fresh one by 1.5e-3
+  /// to 7.7e-3.
   double newton_gain_reuse_within = 10.0;
   /// Weights of the steepest-descent model: "cost" (the cost's own Hessians 2Q, 2R,
   /// 2P1: Gauss-Newton) or "identity" (I, I, I).
