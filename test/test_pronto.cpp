@@ -300,6 +300,51 @@ TEST(Projection, ProjectingAnAdmissibleTrajectoryReturnsIt) {
   }
 }
 
+TEST(Projection, StringTrackingPutsTheStringsOnTheMapsMotionFromAnyStartAndLeavesTheJointsFree) {
+  // From a start off the desired one (shoulder 0.3 rad, the string above the hook: an
+  // admissible state 8 cm from the desired string variables), the kinematic variables
+  // are double integrators of u = u_d + w^2 (q_d - q) + 2 w (q_d' - q'): critically
+  // damped, their error decays like (1 + w t) e^(-w t), 5e-6 of the start's after 1.5 s
+  // at w = 10 (measured: 8e-2 m at the start, 4e-5 m after 1 s).
+  WavingMorph w;
+  const Model& model = *w.problem.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  Vector x0 = w.problem.initial_state;
+  Vector q = x0.head(nq);
+  q[model.configurationIndex("shoulder")] = 0.3;
+  placeStringsAboveHooks(model, q);
+  x0.head(nq) = q;
+  MorphProblem problem = w.problem;
+  problem.initial_state = x0;
+  const double bandwidth = 10.0;
+  CvodesIntegrator integrator;
+  const ProjectionOutcome tracked = projectStringTracking(problem, bandwidth, w.config.options, integrator);
+  ASSERT_TRUE(tracked.ok) << tracked.message;
+  Vector xd(model.numState()), ud(model.numInput());
+  auto string_error = [&](double t) {
+    problem.desired->evaluate(t, xd, ud);
+    return (tracked.trajectory.x(t).segment(nd, nq - nd) - xd.segment(nd, nq - nd)).lpNorm<Eigen::Infinity>();
+  };
+  const double start_error = string_error(problem.start_time);
+  ASSERT_GT(start_error, 0.01);
+  double late_error = 0.0, loop_residual = 0.0, law_error = 0.0;
+  for (double t : problem.grid) {
+    const Vector x = tracked.trajectory.x(t), u = tracked.trajectory.u(t);
+    loop_residual = std::max(loop_residual, constraintResidual(model, x.head(nq)).lpNorm<Eigen::Infinity>());
+    if (t >= problem.start_time + 1.5) late_error = std::max(late_error, string_error(t));
+    // The inputs are the law's: the joints' errors do not enter (no feedback on them).
+    problem.desired->evaluate(t, xd, ud);
+    const Vector law = ud + bandwidth * bandwidth * (xd.segment(nd, nq - nd) - x.segment(nd, nq - nd)) +
+                       2.0 * bandwidth * (xd.segment(nq + nd, nq - nd) - x.segment(nq + nd, nq - nd));
+    law_error = std::max(law_error, (u - law).lpNorm<Eigen::Infinity>() / std::max(1.0, law.lpNorm<Eigen::Infinity>()));
+  }
+  std::printf("string error %.3g m at the start, %.3g m after 1.5 s; law %.2e; loop residual %.2e m\n", start_error,
+              late_error, law_error, loop_residual);
+  EXPECT_LT(late_error, 1e-4 * start_error);
+  EXPECT_LT(law_error, 1e-6);
+  EXPECT_LT(loop_residual, 1e-9);
+}
+
 TEST(Newton, TermsAreTabulatedAlongTheIterate) {
   WavingMorph w;
   SolverOptions options = w.config.options;
@@ -802,11 +847,14 @@ TEST_F(WavingResult, ANewtonGainIsKeptOnlyAfterAFullNewtonStepInTheQuadraticPhas
 
 TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   SolverOptions o;
-  applyOptions(YAML::Load("{newton_start_descent: 0.2, regulator_reuse_decrease: 0, newton_gain_reuse_ratio: 0, newton_gain_reuse_within: 3, "
+  applyOptions(YAML::Load("{initial_guess: string_tracking, string_tracking_bandwidth: 3, newton_start_descent: 0.2, regulator_reuse_decrease: 0, newton_gain_reuse_ratio: 0, newton_gain_reuse_within: 3, "
                           "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
                           "output_integration: {explicit_runge_kutta: false}, state_integration: {record_refinement: 10}}"),
                o, "test.yaml");
   EXPECT_DOUBLE_EQ(o.state_integration.record_refinement, 10.0);
+  EXPECT_EQ(o.initial_guess, "string_tracking");
+  EXPECT_EQ(SolverOptions().initial_guess, "given");  // the benchmarks' rest start
+  EXPECT_DOUBLE_EQ(o.string_tracking_bandwidth, 3.0);
   EXPECT_DOUBLE_EQ(o.far_linearization_spacing, 0.03);
   EXPECT_DOUBLE_EQ(o.far_riccati_tolerance_scale, 3.0);
   EXPECT_DOUBLE_EQ(o.newton_start_descent, 0.2);
@@ -818,7 +866,8 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   for (const char* bad :
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
         "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}",
-        "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}", "{newton_gain_reuse_within: -1}"}) {
+        "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}", "{newton_gain_reuse_within: -1}",
+        "{initial_guess: rest}", "{string_tracking_bandwidth: 0}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");
@@ -828,6 +877,35 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
       EXPECT_NE(std::string(e.what()).find("test.yaml." + field), std::string::npos) << e.what();
     }
   }
+}
+
+TEST_F(WavingResult, StringTrackingStartsNearerTheOptimumAndReachesTheSameOne) {
+  // The rest start (the benchmark's) against the strings playing the map's motion:
+  // measured 12 against 7 iterations, the same optimum to 1e-6.
+  SolverOptions options = waving_->config.options;
+  options.initial_guess = "string_tracking";
+  const SolverResult tracked = ProntoSolver(waving_->problem, options).solve(waving_->initial);
+  ASSERT_TRUE(tracked.converged()) << tracked.message;
+  EXPECT_EQ(tracked.initial_guess, "string_tracking");
+  EXPECT_EQ(result_->initial_guess, "given");
+  ASSERT_FALSE(tracked.history.empty());
+  EXPECT_GT(std::abs(tracked.history.front().cost - result_->history.front().cost), 1.0);  // another start
+  EXPECT_LT(tracked.iterations, result_->iterations);
+  EXPECT_NEAR(tracked.continuous_cost, result_->continuous_cost, 1e-5 * result_->continuous_cost);
+}
+
+TEST_F(WavingResult, AStringTrackingThatFailsFallsBackToTheGivenCurveAndSaysWhy) {
+  // A step budget the quiet rest trajectory fits in (about 500 steps) and the string
+  // tracking does not: the solve starts from the given curve, and its message says why.
+  SolverOptions options = waving_->config.options;
+  options.initial_guess = "string_tracking";
+  options.state_integration.max_steps = 700;
+  options.max_iterations = 0;
+  const SolverResult r = ProntoSolver(waving_->problem, options).solve(waving_->initial);
+  EXPECT_EQ(r.initial_guess, "given");
+  EXPECT_NE(r.message.find("string tracking projection: more than 700 steps"), std::string::npos) << r.message;
+  ASSERT_FALSE(r.history.empty());
+  EXPECT_NEAR(r.history.front().cost, result_->history.front().cost, 1e-6 * result_->history.front().cost);
 }
 
 TEST_F(WavingResult, RegulatorsAreKeptOnlyAfterFullStepsThatLoweredTheCostByLittle) {

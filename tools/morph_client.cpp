@@ -5,7 +5,8 @@
 //
 //   morph_client --source FILE.csv|FILE.bvh|FILE.bag [--start S] [--duration S] [--topic T]
 //                [--model paper_arm] [--map NAME]
-//                [--max-iterations N] [--tolerance X] [--action /morph_server/morph]
+//                [--max-iterations N] [--tolerance X] [--initial-guess given|string_tracking]
+//                [--action /morph_server/morph]
 //                [--out result.csv] [--report report.json] [--bag result.bag]
 //                [--plot DIR] [--wait-performance] [--timeout S] [--quiet]
 //
@@ -36,7 +37,8 @@ namespace {
 const char* kUsage =
     "usage: morph_client --source FILE.csv|FILE.bvh|FILE.bag [--start S] [--duration S] [--topic T]\n"
     "                    [--model NAME] [--map NAME]\n"
-    "                    [--max-iterations N] [--tolerance X] [--action NAME] [--out result.csv]\n"
+    "                    [--max-iterations N] [--tolerance X] [--initial-guess given|string_tracking]\n"
+    "                    [--action NAME] [--out result.csv]\n"
     "                    [--report report.json] [--bag result.bag] [--plot DIR] [--wait-performance]\n"
     "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n";
 
@@ -63,7 +65,7 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--quiet") { a.quiet = true; continue; }
     if (arg == "--wait-performance") { a.wait_performance = true; continue; }
     if (arg == "--help" || arg == "-h") { std::fputs(kUsage, stdout); std::exit(0); }
-    static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance",
+    static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance", "--initial-guess",
                                   "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout",
                                   "--start", "--duration"};
     bool ok = false;
@@ -140,7 +142,7 @@ void writeSummaryJson(const std::string& path, const std::string& state, const M
   std::ostringstream j;
   j << "{\n  \"status\": " << jsonString(state) << ",\n  \"message\": " << jsonString(r.message) << ",\n"
     << "  \"error_code\": " << r.error_code << ",\n  \"iterations\": " << r.iterations << ",\n"
-    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost)
+    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost) << ",\n  \"initial_guess\": " << jsonString(r.initial_guess)
     << ",\n  \"wall_time_s\": " << jsonNumber(r.wall_time) << ",\n  \"max_loop_residual_m\": " << jsonNumber(r.max_loop_residual)
     << ",\n  \"samples\": " << r.trajectory.points.size() << ",\n  \"history\": [";
   for (size_t i = 0; i < feedback.size(); ++i) {
@@ -197,6 +199,7 @@ int main(int argc, char** argv) {
     goal.map = args.get("map");
     if (!args.get("max-iterations").empty()) goal.max_iterations = static_cast<int>(number(args, "max-iterations"));
     if (!args.get("tolerance").empty()) goal.tolerance = number(args, "tolerance");
+    goal.initial_guess = args.get("initial-guess");
     const double start = args.get("start").empty() ? 0.0 : number(args, "start");
     const double duration = args.get("duration").empty() ? 0.0 : number(args, "duration");
     // CSV, or BVH motion capture through the model's bvh_map (config/<model>.yaml).

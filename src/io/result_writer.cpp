@@ -124,6 +124,7 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
   j << "  \"status\": " << jsonString(toString(r.status)) << ",\n";
   j << "  \"message\": " << jsonString(r.message) << ",\n";
   j << "  \"final_cost\": " << jsonNumber(r.cost) << ",\n";
+  j << "  \"initial_guess\": " << jsonString(r.initial_guess) << ",\n";
   j << "  \"wall_time_s\": " << jsonNumber(r.wall_time_s) << ",\n";
   j << "  \"horizon_s\": " << jsonNumber(s.times.back() - s.times.front()) << ",\n";
   j << "  \"samples\": " << s.times.size() << ",\n";

@@ -55,6 +55,8 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
 void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& where) {
   applyMap(node,
            {{"max_iterations", setter(o.max_iterations)},
+            {"initial_guess", setter(o.initial_guess)},
+            {"string_tracking_bandwidth", setter(o.string_tracking_bandwidth)},
             {"tolerance", setter(o.tolerance)},
             {"steepest_iterations", setter(o.steepest_iterations)},
             {"steepest_metric", setter(o.steepest_metric)},
@@ -88,6 +90,9 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
            where);
   if (o.steepest_metric != "cost" && o.steepest_metric != "identity")
     throw MorphError(where + ".steepest_metric: must be 'cost' or 'identity'");
+  if (o.initial_guess != "given" && o.initial_guess != "string_tracking")
+    throw MorphError(where + ".initial_guess: must be 'given' or 'string_tracking'");
+  if (!(o.string_tracking_bandwidth > 0)) throw MorphError(where + ".string_tracking_bandwidth: must be > 0 (rad/s)");
   if (o.max_iterations < 0) throw MorphError(where + ".max_iterations: must be >= 0");
   if (!(o.tolerance > 0)) throw MorphError(where + ".tolerance: must be > 0");
   if (!(o.armijo_beta > 0 && o.armijo_beta < 1)) throw MorphError(where + ".armijo_beta: must be in (0, 1)");

@@ -197,4 +197,40 @@ ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const
   return out;
 }
 
+ProjectionOutcome projectStringTracking(const MorphProblem& problem, double bandwidth, const SolverOptions& options,
+                                        CvodesIntegrator& integrator, const std::atomic<bool>* cancel) {
+  const Model& model = *problem.model;
+  const int nq = model.numConfiguration(), nd = model.numDynamic(), nx = model.numState(), nu = model.numInput();
+  // The desired curve at the grid times: x_d' = (q_d', q_d'') exactly, u_d' (u_d is
+  // piecewise linear: the second derivative of a cubic spline) by central differences.
+  TrajectoryPair desired{DenseTrajectory(nx), DenseTrajectory(nu)};
+  Vector xd(nx), ud(nu), xd_rate(nx), qdd(nq), x_side(nx), u_before(nu), u_after(nu);
+  const double span = problem.end_time - problem.start_time;
+  for (const double t : problem.grid) {
+    problem.desired->evaluate(t, xd, ud);
+    problem.desired->evaluateAcceleration(t, qdd);
+    xd_rate << xd.tail(nq), qdd;
+    const double h = 1e-6 * std::max(span, 1.0);
+    const double before = std::max(problem.start_time, t - h), after = std::min(problem.end_time, t + h);
+    problem.desired->evaluate(before, x_side, u_before);
+    problem.desired->evaluate(after, x_side, u_after);
+    desired.x.append(t, xd, xd_rate);
+    desired.u.append(t, ud, (u_after - u_before) / (after - before));
+  }
+  // K: w^2 on each kinematic variable's position error, 2 w on its velocity error.
+  Matrix gain = Matrix::Zero(nu, nx);
+  for (int i = 0; i < nu; ++i) {
+    gain(i, nd + i) = bandwidth * bandwidth;
+    gain(i, nq + nd + i) = 2.0 * bandwidth;
+  }
+  Matrix packed(nu * nx, 2);
+  packed.col(0) = Eigen::Map<const Vector>(gain.data(), nu * nx);
+  packed.col(1) = packed.col(0);
+  const FeedbackGain feedback(nu, nx, CubicSpline({problem.start_time, problem.end_time}, packed));
+  const Curve curve{&desired.x, &desired.u};
+  ProjectionOutcome out = project(problem, curve, &feedback, options, integrator, cancel);
+  if (!out.ok && !out.cancelled) out.message = "string tracking " + out.message;
+  return out;
+}
+
 }  // namespace marionette_morph

@@ -79,9 +79,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
   std::optional<FeedbackGain> regulated;
   double regulator_cost = 0.0;  // of the iterate `regulated` was built about
   std::string retry_note;       // for an iteration repeated with a new regulator
+  std::string initial_note;     // why string tracking was not the first iterate
   auto finish = [&](SolverStatus status, const std::string& message) {
     result.status = status;
-    result.message = message;
+    result.message = message + initial_note;
     result.continuous_cost = result.cost;
     if (status == SolverStatus::kCancelled && !result.trajectory.x.empty()) {
       result.message += kPromptStop;
@@ -121,8 +122,18 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     return result;
   };
 
-  const Curve initial_curve{&initial.x, &initial.u};
-  ProjectionOutcome current = project(problem_, initial_curve, nullptr, options_, integrator, cancel);
+  ProjectionOutcome current;
+  if (options_.initial_guess == "string_tracking") {
+    current = projectStringTracking(problem_, options_.string_tracking_bandwidth, options_, integrator, cancel);
+    if (current.cancelled) return finish(SolverStatus::kCancelled, "cancelled before the first iterate");
+    if (current.ok) result.initial_guess = "string_tracking";
+    else initial_note = " (initial guess: the given curve; " + current.message + ")";
+  }
+  if (result.initial_guess.empty()) {
+    const Curve initial_curve{&initial.x, &initial.u};
+    current = project(problem_, initial_curve, nullptr, options_, integrator, cancel);
+    result.initial_guess = "given";
+  }
   if (!current.ok) {
     if (current.cancelled) return finish(SolverStatus::kCancelled, "cancelled before the first iterate");
     return finish(SolverStatus::kFailed, "the initial trajectory cannot be simulated: " + current.message);

@@ -300,6 +300,7 @@ MorphResult createResultMsg(const SolverResult& result, const SampledResult& sam
   msg.converged = result.converged();
   msg.iterations = result.iterations;
   msg.final_cost = result.cost;
+  msg.initial_guess = result.initial_guess;
   for (const IterationReport& r : result.history) msg.cost_history.push_back(r.cost);
   msg.wall_time = result.wall_time_s;
   msg.max_loop_residual = samples.max_loop_residual;

@@ -107,6 +107,7 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
        }},
       {"negative iteration limit", "goal.max_iterations", [](MorphGoal& g) { g.max_iterations = -1; }},
       {"negative tolerance", "goal.tolerance", [](MorphGoal& g) { g.tolerance = -1e-3; }},
+      {"unknown initial guess", "goal.initial_guess: unknown 'rest'", [](MorphGoal& g) { g.initial_guess = "rest"; }},
   };
   // The running goal must not be disturbed: after each refusal it is still running or has
   // finished on its own (it takes ~0.3 s here; since session 9's speed-up it has finished
@@ -323,9 +324,28 @@ TEST_F(MorphServerTest, IterationLimitIsAbortedButCarriesTheBestAdmissibleTrajec
   ASSERT_EQ(result->trajectory.points.size(), 201u);
   EXPECT_LT(result->max_loop_residual, 1e-9);
   EXPECT_LT(result->final_cost, result->cost_history.front());
+  EXPECT_EQ(result->initial_guess, "given");  // the server's configured start
   // The gentle map halves the source's shoulder angle.
   const MorphGoal source = wavingGoal(2.0);
   EXPECT_NEAR(result->desired.points[200].positions[0], 0.5 * source.source.points[200].positions[0], 1e-9);
+}
+
+TEST_F(MorphServerTest, AStringTrackingGoalStartsFromTheStringsPlayingTheMapsMotion) {
+  // The same 2 s goal from the rest start and from string tracking: both converge to
+  // the same optimum, from different first iterates, the result naming its start.
+  std::vector<MorphResultConstPtr> results;
+  for (const char* start : {"given", "string_tracking"}) {
+    MorphGoal goal = wavingGoal(2.0);
+    goal.initial_guess = start;
+    client.sendGoal(goal);
+    ASSERT_TRUE(done(client, 120.0)) << start;
+    ASSERT_EQ(client.getState(), State::SUCCEEDED) << start << ": " << client.getState().getText();
+    results.push_back(client.getResult());
+    EXPECT_EQ(results.back()->initial_guess, start);
+    EXPECT_LT(results.back()->max_loop_residual, 1e-9) << start;
+  }
+  EXPECT_GT(std::abs(results[0]->cost_history.front() - results[1]->cost_history.front()), 1e-3);
+  EXPECT_NEAR(results[0]->final_cost, results[1]->final_cost, 1e-4 * results[0]->final_cost);
 }
 
 int main(int argc, char** argv) { return runRosTests(argc, argv, "test_morph_action", &tf_buffer); }

@@ -15,6 +15,22 @@ inline constexpr double kDefaultLinearizationSpacing = 0.01;
 
 struct SolverOptions {
   int max_iterations = 50;
+  /// The first iterate: "given" projects the curve handed to solve() open loop (the
+  /// callers hand it the marionette held still at its initial state with zero inputs,
+  /// as both benchmark problems pin it). "string_tracking" starts from the marionette
+  /// whose strings play the map's string motion while its joints swing freely
+  /// (projectStringTracking, string_tracking_bandwidth): the desired inputs with a
+  /// critically damped feedback that brings the kinematic variables onto the desired
+  /// ones from any initial state. If that simulation fails (blows up), the given curve
+  /// is used and the result's message says why. On the arm it needs fewer iterations
+  /// (the robustness sweep: 14 of 17 converging motions 1 to 7 fewer, the 10 s waving
+  /// morph 7 against 12; 3 noisy ones 2 to 3 more, the same optima to 3e-5), on the puppet's
+  /// windows it is mixed (the 0 to 0.5 s CMU window's first line search fails).
+  std::string initial_guess = "given";
+  /// rad/s: the natural frequency w of string tracking's feedback on each kinematic
+  /// variable, u = u_d + w^2 (q_d - q) + 2 w (q_d' - q') (critically damped, settled
+  /// in about 6 / w s). 3 and 10 gave the arm's sweep the same iterations.
+  double string_tracking_bandwidth = 10.0;
   /// Converged when |Dh . zeta| <= tolerance * h (relative to the cost).
   double tolerance = 1e-6;
   /// Iterations (from 0) that use steepest descent before Newton is tried. After

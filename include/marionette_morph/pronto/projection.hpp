@@ -27,6 +27,15 @@ ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const
                           const SolverOptions& options, CvodesIntegrator& integrator,
                           const std::atomic<bool>* cancel);
 
+/// The marionette whose strings play the map's string motion: from the problem's
+/// initial state, u = u_d + w^2 (q_kin,d - q_kin) + 2 w (q_kin,d' - q_kin') with
+/// w = `bandwidth` (rad/s) on each kinematic variable (string control points and
+/// lengths, m), the joints driven only by the strings (no feedback on them). An
+/// admissible trajectory (SolverOptions::initial_guess "string_tracking"); the desired
+/// trajectory enters through its values at the grid times (cubic Hermite between them).
+ProjectionOutcome projectStringTracking(const MorphProblem& problem, double bandwidth, const SolverOptions& options,
+                                        CvodesIntegrator& integrator, const std::atomic<bool>* cancel = nullptr);
+
 /// The admissible trajectory whose inputs are linear between the grid samples (as the
 /// results are reported), tracking `target` with sampled feedback: on [t_k, t_k+1] u
 /// runs linearly from u_k to u_k+1 = u*(t_k+1) + K(t_k+1) (x*(t_k) - x(t_k)). The

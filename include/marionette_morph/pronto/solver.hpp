@@ -70,6 +70,9 @@ struct SolverResult {
   double cost = 0.0;             ///< cost of `trajectory`
   double continuous_cost = 0.0;  ///< cost of the optimizer's own (continuous-input) iterate
   int iterations = 0;          ///< accepted steps
+  /// The first iterate's origin: "given" (solve's curve) or "string_tracking"
+  /// (SolverOptions::initial_guess; a failed string tracking falls back to "given").
+  std::string initial_guess;
   std::vector<IterationReport> history;
   double wall_time_s = 0.0;
   bool converged() const { return status == SolverStatus::kConverged; }
@@ -82,7 +85,8 @@ class ProntoSolver {
   ProntoSolver(const MorphProblem& problem, SolverOptions options);
 
   /// Optimizes from `initial`, which is projected open loop first (so any curve
-  /// starting at the problem's initial state may be given). `cancel`, when set, stops
+  /// starting at the problem's initial state may be given), unless the options ask for
+  /// string tracking (SolverOptions::initial_guess), `initial` then being the fall-back. `cancel`, when set, stops
   /// within one integration step; the result then carries the best iterate.
   SolverResult solve(const TrajectoryPair& initial, const IterationCallback& callback = nullptr,
                      const std::atomic<bool>* cancel = nullptr);
