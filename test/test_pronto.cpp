@@ -887,6 +887,7 @@ TEST_F(WavingResult, StringTrackingStartsNearerTheOptimumAndReachesTheSameOne) {
   const SolverResult tracked = ProntoSolver(waving_->problem, options).solve(waving_->initial);
   ASSERT_TRUE(tracked.converged()) << tracked.message;
   EXPECT_EQ(tracked.initial_guess, "string_tracking");
+  EXPECT_TRUE(tracked.initial_guess_failure.empty()) << tracked.initial_guess_failure;
   EXPECT_EQ(result_->initial_guess, "given");
   ASSERT_FALSE(tracked.history.empty());
   EXPECT_GT(std::abs(tracked.history.front().cost - result_->history.front().cost), 1.0);  // another start
@@ -904,6 +905,7 @@ TEST_F(WavingResult, AStringTrackingThatFailsFallsBackToTheGivenCurveAndSaysWhy)
   const SolverResult r = ProntoSolver(waving_->problem, options).solve(waving_->initial);
   EXPECT_EQ(r.initial_guess, "given");
   EXPECT_NE(r.message.find("string tracking projection: more than 700 steps"), std::string::npos) << r.message;
+  EXPECT_EQ(r.initial_guess_failure.rfind("string tracking projection: more than 700 steps", 0), 0u) << r.initial_guess_failure;
   ASSERT_FALSE(r.history.empty());
   EXPECT_NEAR(r.history.front().cost, result_->history.front().cost, 1e-6 * result_->history.front().cost);
 }

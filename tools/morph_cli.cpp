@@ -99,6 +99,9 @@ int main(int argc, char** argv) {
       writeReportJson(plot + "/report.json", model, motion.origin, result, samples);
       writePlots(plot, model, samples);
     }
+    if (!args.quiet && !result.initial_guess_failure.empty())
+      std::fprintf(stderr, "morph: note: started from the given curve (the marionette held still): %s\n",
+                   result.initial_guess_failure.c_str());
     if (!args.quiet)
       std::fprintf(stderr, "%s after %d iterations: cost %.6g, %.3f s, max loop residual %.2e m\n",
                    toString(result.status), result.iterations, result.cost, result.wall_time_s,

@@ -127,7 +127,10 @@ SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationC
     current = projectStringTracking(problem_, options_.string_tracking_bandwidth, options_, integrator, cancel);
     if (current.cancelled) return finish(SolverStatus::kCancelled, "cancelled before the first iterate");
     if (current.ok) result.initial_guess = "string_tracking";
-    else initial_note = " (initial guess: the given curve; " + current.message + ")";
+    else {
+      result.initial_guess_failure = current.message;
+      initial_note = " (initial guess: the given curve; " + current.message + ")";
+    }
   }
   if (result.initial_guess.empty()) {
     const Curve initial_curve{&initial.x, &initial.u};

@@ -73,6 +73,9 @@ struct SolverResult {
   /// The first iterate's origin: "given" (solve's curve) or "string_tracking"
   /// (SolverOptions::initial_guess; a failed string tracking falls back to "given").
   std::string initial_guess;
+  /// Why the options' string tracking did not start the solve ("" if it did, or was not
+  /// asked for); also at the end of `message`.
+  std::string initial_guess_failure;
   std::vector<IterationReport> history;
   double wall_time_s = 0.0;
   bool converged() const { return status == SolverStatus::kConverged; }
