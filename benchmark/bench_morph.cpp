@@ -76,6 +76,16 @@ void BM_WavingMorphOneCore(benchmark::State& state) {
 }
 BENCHMARK(BM_WavingMorphOneCore)->UseManualTime()->Iterations(3)->Unit(benchmark::kSecond);
 
+/// The same from the string-tracking start (SolverOptions::initial_guess): not the
+/// benchmark problem, which pins the rest start, but the option a user may choose.
+void BM_WavingMorphStringTrackingOneCore(benchmark::State& state) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  config.options.threads = 1;
+  config.options.initial_guess = "string_tracking";
+  runMorph(state, config, repeated(1));
+}
+BENCHMARK(BM_WavingMorphStringTrackingOneCore)->UseManualTime()->Iterations(3)->Unit(benchmark::kSecond);
+
 /// The puppet (80 states, 18 inputs) morphed from a window of the CMU recording: a
 /// window of state.range(0) / 100 s starting 1 s in (BM_PuppetMorph/25 = 0.25 s). The
 /// benchmark problem itself, the first 10 s, is BM_PuppetMorphCmu10s (registered when
