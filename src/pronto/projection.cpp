@@ -228,7 +228,7 @@ ProjectionOutcome projectStringTracking(const MorphProblem& problem, double band
   packed.col(1) = packed.col(0);
   const FeedbackGain feedback(nu, nx, CubicSpline({problem.start_time, problem.end_time}, packed));
   const Curve curve{&desired.x, &desired.u};
-  ProjectionOutcome out = project(problem, curve, &feedback, options, integrator, cancel);
+  ProjectionOutcome out = project(problem, curve, nu > 0 ? &feedback : nullptr, options, integrator, cancel);
   if (!out.ok && !out.cancelled) out.message = "string tracking " + out.message;
   return out;
 }
