@@ -188,6 +188,28 @@ TEST(Cli, BadOptionsFileNamesTheKey) {
   EXPECT_NE(run.output.find("max_iteration"), std::string::npos) << run.output;
 }
 
+TEST(Cli, AStringTrackingStartThatFailsIsNamedOnStderrAndInTheReport) {
+  // The step budget that the quiet rest trajectory fits in and the string tracking does
+  // not (test_pronto: AStringTrackingThatFailsFallsBackToTheGivenCurveAndSaysWhy).
+  TempDir dir;
+  const std::string options = dir.file(
+      "options.yaml", "initial_guess: string_tracking\nmax_iterations: 0\nstate_integration: {max_steps: 700}\n");
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") + " --options " +
+                           options + " --report " + dir.file("report.json"));
+  EXPECT_EQ(run.exit_code, 3) << run.output;  // the iteration limit (0)
+  EXPECT_NE(run.output.find("morph: note: started from the given curve (the marionette held still): string tracking "
+                            "projection: more than 700 steps"),
+            std::string::npos)
+      << run.output;
+  EXPECT_NE(readFile(dir.file("report.json")).find("\"initial_guess\": \"given\""), std::string::npos);
+  // Asked for and possible: the report names it, no note.
+  const std::string tracking = dir.file("tracking.yaml", "initial_guess: string_tracking\nmax_iterations: 0\n");
+  const CliRun ok = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") + " --options " +
+                          tracking + " --report " + dir.file("report.json"));
+  EXPECT_EQ(ok.output.find("morph: note:"), std::string::npos) << ok.output;
+  EXPECT_NE(readFile(dir.file("report.json")).find("\"initial_guess\": \"string_tracking\""), std::string::npos);
+}
+
 }  // namespace
 /// One optimizer iteration of the puppet on a window of the CMU recording (seconds),
 /// writing result.csv and report.json in `dir`.
