@@ -202,12 +202,19 @@ TEST(Cli, AStringTrackingStartThatFailsIsNamedOnStderrAndInTheReport) {
             std::string::npos)
       << run.output;
   EXPECT_NE(readFile(dir.file("report.json")).find("\"initial_guess\": \"given\""), std::string::npos);
-  // Asked for and possible: the report names it, no note.
-  const std::string tracking = dir.file("tracking.yaml", "initial_guess: string_tracking\nmax_iterations: 0\n");
+  // Asked for (here by the flag, over the options' `given`) and possible: the report names
+  // it, no note.
+  const std::string one = dir.file("one.yaml", "initial_guess: given\nmax_iterations: 0\n");
   const CliRun ok = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") + " --options " +
-                          tracking + " --report " + dir.file("report.json"));
+                          one + " --initial-guess string_tracking --report " + dir.file("report.json"));
   EXPECT_EQ(ok.output.find("morph: note:"), std::string::npos) << ok.output;
   EXPECT_NE(readFile(dir.file("report.json")).find("\"initial_guess\": \"string_tracking\""), std::string::npos);
+  const CliRun bad = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") +
+                           " --initial-guess rest --report " + dir.file("bad.json"));
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("--initial-guess: 'rest' is not 'given' or 'string_tracking'"), std::string::npos)
+      << bad.output;
+  EXPECT_FALSE(exists(dir.file("bad.json")));
 }
 
 }  // namespace

@@ -21,7 +21,8 @@ namespace {
 const char* kUsage =
     "usage: morph --model NAME --source FILE.csv [--out result.csv] [--report report.json]\n"
     "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n"
-    "             [--start S] [--duration S]   (a window of the source; FILE.bvh: motion capture)\n";
+    "             [--start S] [--duration S]   (a window of the source; FILE.bvh: motion capture)\n"
+    "             [--initial-guess given|string_tracking]   (the first iterate; the options' by default)\n";
 
 struct Arguments {
   std::map<std::string, std::string> values;
@@ -35,7 +36,7 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--quiet") { a.quiet = true; continue; }
     if (arg == "--help" || arg == "-h") { std::cout << kUsage; std::exit(0); }
     static const char* known[] = {"--model", "--source", "--out", "--report", "--config", "--options", "--plot",
-                                  "--start", "--duration"};
+                                  "--start", "--duration", "--initial-guess"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
     if (!ok) throw MorphError("unknown argument '" + arg + "'");
@@ -59,6 +60,11 @@ int main(int argc, char** argv) {
     const Arguments args = parse(argc, argv);
     MorphConfig config = loadMorphConfig(get(args, "model"), get(args, "config"));
     if (!get(args, "options").empty()) config.options = loadSolverOptions(get(args, "options"), config.options);
+    if (const std::string start = get(args, "initial-guess"); !start.empty()) {
+      if (start != "given" && start != "string_tracking")
+        throw MorphError("--initial-guess: '" + start + "' is not 'given' or 'string_tracking'");
+      config.options.initial_guess = start;
+    }
     const std::string config_path = get(args, "config").empty() ? defaultConfigPath(get(args, "model")) : get(args, "config");
     auto seconds = [&](const std::string& key) {
       const std::string text = get(args, key);
