@@ -14,12 +14,13 @@
 namespace marionette_morph {
 
 namespace {
-/// dr/d(q, qdot) into the first 2 nq columns of data.residual_jacobian by forward-mode
-/// dual numbers, `Chunk` directions per pass (4 for small models, 8 otherwise: few idle
-/// derivative lanes). Exact: r is transcendental in q and a quadratic polynomial in qdot.
+/// dr/d(q_dyn, qdot_dyn) into the dynamic variables' columns of data.residual_jacobian
+/// (q_dyn: 0..nd-1, qdot_dyn: nq..nq+nd-1) by forward-mode dual numbers, `Chunk`
+/// directions per pass (4 for small models, 8 otherwise: few idle derivative lanes).
+/// Exact: r is transcendental in q and a quadratic polynomial in qdot.
 template <int Chunk>
-void residualStateJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
-                           const Vector& qdd, const Vector& lambda) {
+void residualDynamicJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
+                             const Vector& qdd, const Vector& lambda) {
   using Dual = detail::Dual<Chunk>;
   using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
   auto constant = [](const Vector& v, DualVector& d) {
@@ -32,22 +33,78 @@ void residualStateJacobian(const Model& model, ModelData& data, const Vector& q,
   constant(qd, qd_ad);
   constant(qdd, qdd_ad);
   constant(lambda, lambda_ad);
-  const int nq = static_cast<int>(q.size()), ny = static_cast<int>(data.residual_jacobian.rows());
-  // Direction j < nq seeds q_j, j >= nq seeds qdot_(j - nq).
-  auto seed = [&](int j) -> Dual& { return j < nq ? q_ad[j] : qd_ad[j - nq]; };
-  for (int first = 0; first < 2 * nq; first += Chunk) {
-    const int count = std::min(Chunk, 2 * nq - first);
+  const int nq = static_cast<int>(q.size()), nd = model.numDynamic();
+  const int ny = static_cast<int>(data.residual_jacobian.rows());
+  // Direction j < nd seeds q_j, j >= nd seeds qdot_(j - nd).
+  auto seed = [&](int j) -> Dual& { return j < nd ? q_ad[j] : qd_ad[j - nd]; };
+  auto column = [&](int j) { return j < nd ? j : nq + j - nd; };
+  for (int first = 0; first < 2 * nd; first += Chunk) {
+    const int count = std::min(Chunk, 2 * nd - first);
     for (int c = 0; c < count; ++c) seed(first + c).d[c] = 1.0;
     detail::inverseDynamicsResidual<Dual>(model, q_ad, qd_ad, qdd_ad, lambda_ad, r, kinematics);
     for (int row = 0; row < ny; ++row)
-      for (int c = 0; c < count; ++c) data.residual_jacobian(row, first + c) = r[row].d[c];
+      for (int c = 0; c < count; ++c) data.residual_jacobian(row, column(first + c)) = r[row].d[c];
     for (int c = 0; c < count; ++c) seed(first + c).d[c] = 0.0;
+  }
+}
+
+/// dr/d(q_kin, qdot_kin) into the kinematic variables' columns, in closed form: they
+/// enter r only through each string's anchor a (position and velocity) and length l.
+/// With d = hook - a, rho = |d|, n = d / rho, w = hook' - a', e = hook'' - a'':
+///   r_s = n.e + (|w|^2 - (n.w)^2) / rho - l'' + 2 beta (n.w - l') + beta^2 (rho - l),
+/// dn/da = -(I - n n') / rho; and each joint row j on the hook's chain carries
+/// -lambda_s n.c_j (c_j = axis_j x (hook - origin_j), or axis_j for a prismatic joint).
+void residualKinematicJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
+                               const Vector& qdd, const Vector& lambda) {
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  const double beta = model.description().baumgarte_rate;
+  thread_local detail::BodyKinematics<double> k;
+  detail::forwardKinematics<double>(model, q, qd, qdd, k);
+  Matrix& jac = data.residual_jacobian;
+  jac.middleCols(nd, nq - nd).setZero();
+  jac.middleCols(nq + nd, nq - nd).setZero();
+  const auto& bodies = model.description().bodies;
+  for (int s = 0; s < model.numStrings(); ++s) {
+    const detail::StringPoints<double> p = detail::stringPoints<double>(model, s, k, q, qd, qdd);
+    const Vector3 d = p.hook - p.anchor;
+    const double rho = d.norm();
+    const Vector3 n = d / rho;
+    const Vector3 w = p.hook_vel - p.anchor_vel;
+    const Vector3 e = p.hook_acc - p.anchor_acc;
+    const double n_w = n.dot(w), n_e = n.dot(e);
+    const double bend = (w.squaredNorm() - n_w * n_w) / rho;
+    const Vector3 w_across = w - n_w * n;  // (I - n n') w
+    // The string row by the anchor's position and velocity.
+    const Vector3 by_anchor = -(e - n_e * n) / rho + (2.0 * n_w * w_across / rho + bend * n) / rho -
+                              2.0 * beta * w_across / rho - beta * beta * n;
+    const Vector3 by_anchor_rate = (-2.0 * w + 2.0 * n_w * n) / rho - 2.0 * beta * n;
+    // The joint rows by the anchor's position: -lambda c_j' dn/da = lambda (c_j - (n.c_j) n)' / rho.
+    const int row = nd + s;
+    const std::array<int, 3>& anchor = model.stringAnchorIndex(s);
+    for (int a = 0; a < 3; ++a) {
+      if (anchor[a] < 0) continue;
+      jac(row, anchor[a]) += by_anchor[a];
+      jac(row, nq + anchor[a]) += by_anchor_rate[a];
+    }
+    for (int i = model.stringBody(s); i >= 0; i = bodies[i].parent) {
+      const int var = model.bodyVariable(i);
+      if (var < 0) continue;
+      const Vector3 c = bodies[i].joint_type == JointType::kRevolute ? Vector3(k.axis[i].cross(p.hook - k.origin[i]))
+                                                                    : k.axis[i];
+      const Vector3 by = lambda[s] * (c - n.dot(c) * n) / rho;
+      for (int a = 0; a < 3; ++a)
+        if (anchor[a] >= 0) jac(var, anchor[a]) += by[a];
+    }
+    const int li = model.stringLengthIndex(s);
+    jac(row, li) -= beta * beta;
+    jac(row, nq + li) -= 2.0 * beta;
   }
 }
 }  // namespace
 
 // dr/dz column blocks:
-//  - (q, qdot): forward-mode dual numbers;
+//  - (q_dyn, qdot_dyn): forward-mode dual numbers; (q_kin, qdot_kin): closed form (they
+//    enter only through the strings' anchors and lengths);
 //  - u: the string rows' phi_ddot = J qdd + ... is affine in the kinematic accelerations
 //    with their constraint-Jacobian columns as coefficients; the joint rows do not see u.
 void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
@@ -59,8 +116,9 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   qd = x.tail(nq);
   qdd.resize(nq);
   qdd << data.acc_mult.head(nd), u;
-  if (2 * nq <= 4) residualStateJacobian<4>(model, data, q, qd, qdd, data.multipliers);
-  else residualStateJacobian<8>(model, data, q, qd, qdd, data.multipliers);
+  if (2 * nd <= 4) residualDynamicJacobian<4>(model, data, q, qd, qdd, data.multipliers);
+  else residualDynamicJacobian<8>(model, data, q, qd, qdd, data.multipliers);
+  residualKinematicJacobian(model, data, q, qd, qdd, data.multipliers);
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
   thread_local Matrix k_inv_dr;  // K^-1 dr/dz = -dy/dz

@@ -61,13 +61,14 @@ class MorphServerTest : public ::testing::Test {
 };
 
 TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoalsAreRefused) {
+  // The refusals' client is connected first (the morph runs about 0.2 s).
+  Client bad(kAction, true);
+  ASSERT_TRUE(bad.waitForServer(ros::Duration(10.0)));
   FeedbackLog feedback;
   send(client, wavingGoal(), &feedback);
   ASSERT_TRUE(waitFor([&] { return feedback.size() >= 1; }, 30.0)) << "no feedback";
 
   // While it runs, every malformed goal is refused with its fault named.
-  Client bad(kAction, true);
-  ASSERT_TRUE(bad.waitForServer(ros::Duration(10.0)));
   struct Case {
     std::string fault, expected;
     std::function<void(MorphGoal&)> spoil;
@@ -294,11 +295,15 @@ TEST_F(MorphServerTest, CancelIsPreemptedWithinHalfASecondWithTheBestAdmissibleT
 }
 
 TEST_F(MorphServerTest, NewGoalPreemptsTheRunningOneAndSucceeds) {
+  // The second client is connected before the first goal goes out: the 10 s morph runs
+  // about 0.2 s, and connecting after its first feedback once took longer than the rest
+  // of it (the first goal had SUCCEEDED when the second arrived).
+  Client second(kAction, true);
+  ASSERT_TRUE(second.waitForServer(ros::Duration(10.0)));
   FeedbackLog feedback;
   send(client, wavingGoal(), &feedback);
   ASSERT_TRUE(waitFor([&] { return feedback.size() >= 1; }, 60.0));
-  Client second(kAction, true);
-  ASSERT_TRUE(second.waitForServer(ros::Duration(10.0)));
+  ASSERT_EQ(client.getState(), State::ACTIVE) << "the first goal ended before the second was sent";
   second.sendGoal(wavingGoal(2.0));
   ASSERT_TRUE(done(client, 5.0));
   EXPECT_EQ(client.getState(), State::PREEMPTED);

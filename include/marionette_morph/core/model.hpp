@@ -134,8 +134,9 @@ struct ModelData {
 /// the constraint Jacobian is singular at x (e.g. a straight arm under its string).
 void computeDynamics(const Model& model, ModelData& data, const Vector& x, const Vector& u);
 
-/// f, its Jacobians A = f_x and B = f_u (exact: forward-mode automatic differentiation
-/// of the inverse-dynamics residual, then implicit differentiation).
+/// f, its Jacobians A = f_x and B = f_u (exact: the inverse-dynamics residual's
+/// derivatives, by forward-mode automatic differentiation in the dynamic variables and
+/// in closed form in the kinematic ones, then implicit differentiation).
 void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x,
                                 const Vector& u);
 
