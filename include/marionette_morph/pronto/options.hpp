@@ -24,7 +24,7 @@ struct SolverOptions {
   /// ones from any initial state. If that simulation fails (blows up), the given curve
   /// is used and the result's message says why. On the arm it needs fewer iterations
   /// (the robustness sweep: 14 of 17 converging motions 1 to 7 fewer, the 10 s waving
-  /// morph 7 against 12; 3 noisy ones 2 to 3 more, the same optima to 3e-5), on the puppet's
+  /// morph 7 against 12; 3 noisy ones 2 to 4 more, the same optima to 3e-5), on the puppet's
   /// windows it is mixed (the 0 to 0.5 s CMU window's first line search fails).
   std::string initial_guess = "given";
   /// rad/s: the natural frequency w of string tracking's feedback on each kinematic
