@@ -5,6 +5,7 @@
   <arg name="model" default="paper_arm"/>
   <arg name="config" default="$(find marionette_morph)/config/$(arg model).yaml"/>
   <arg name="rviz" default="false"/>
+  <arg name="rviz_respawn" default="false"/>
   <arg name="rviz_config" default="$(find marionette_morph)/rviz/$(arg model).rviz"/>
   <arg name="rate" default="100"/>
   <arg name="loop" default="false"/>
@@ -33,6 +34,8 @@
     <param name="publish_frequency" value="1000"/>
   </node>
 
+  <!-- rviz_respawn:=true starts rviz again when it exits (the screenshot rostest: rviz
+       under Xvfb once hung in its OpenGL set-up and is killed and restarted then). -->
   <node if="$(arg rviz)" name="rviz" pkg="rviz" type="rviz"
-        args="-d $(arg rviz_config)"/>
+        args="-d $(arg rviz_config)" respawn="$(arg rviz_respawn)"/>
 </launch>
