@@ -881,7 +881,7 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
 
 TEST_F(WavingResult, StringTrackingStartsNearerTheOptimumAndReachesTheSameOne) {
   // The rest start (the benchmark's) against the strings playing the map's motion:
-  // measured 12 against 7 iterations, the same optimum to 1e-6.
+  // measured 12 against 7 iterations, the same optimum to 1.2e-6 or better (relative, in this session's builds).
   SolverOptions options = waving_->config.options;
   options.initial_guess = "string_tracking";
   const SolverResult tracked = ProntoSolver(waving_->problem, options).solve(waving_->initial);
@@ -896,7 +896,7 @@ TEST_F(WavingResult, StringTrackingStartsNearerTheOptimumAndReachesTheSameOne) {
 }
 
 TEST_F(WavingResult, AStringTrackingThatFailsFallsBackToTheGivenCurveAndSaysWhy) {
-  // A step budget the quiet rest trajectory fits in (about 500 steps) and the string
+  // A step budget the quiet rest trajectory fits in (409 steps) and the string
   // tracking does not: the solve starts from the given curve, and its message says why.
   SolverOptions options = waving_->config.options;
   options.initial_guess = "string_tracking";

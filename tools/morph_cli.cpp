@@ -61,7 +61,7 @@ int main(int argc, char** argv) {
     MorphConfig config = loadMorphConfig(get(args, "model"), get(args, "config"));
     if (!get(args, "options").empty()) config.options = loadSolverOptions(get(args, "options"), config.options);
     if (const std::string start = get(args, "initial-guess"); !start.empty()) {
-      if (start != "given" && start != "string_tracking")
+      if (!isInitialGuess(start))
         throw MorphError("--initial-guess: '" + start + "' is not 'given' or 'string_tracking'");
       config.options.initial_guess = start;
     }

@@ -17,10 +17,11 @@ namespace {
 /// dr/d(q_dyn, qdot_dyn) into the dynamic variables' columns of data.residual_jacobian
 /// (q_dyn: 0..nd-1, qdot_dyn: nq..nq+nd-1) by forward-mode dual numbers, `Chunk`
 /// directions per pass (4 for small models, 8 otherwise: few idle derivative lanes).
-/// Exact: r is transcendental in q and a quadratic polynomial in qdot.
+/// Exact: r is transcendental in q and a quadratic polynomial in qdot. `values` receives
+/// the bodies' kinematics at (q, qdot, qdd): the dual numbers' value parts.
 template <int Chunk>
 void residualDynamicJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
-                             const Vector& qdd, const Vector& lambda) {
+                             const Vector& qdd, const Vector& lambda, detail::BodyKinematics<double>& values) {
   using Dual = detail::Dual<Chunk>;
   using DualVector = Eigen::Matrix<Dual, Eigen::Dynamic, 1>;
   auto constant = [](const Vector& v, DualVector& d) {
@@ -46,6 +47,24 @@ void residualDynamicJacobian(const Model& model, ModelData& data, const Vector& 
       for (int c = 0; c < count; ++c) data.residual_jacobian(row, column(first + c)) = r[row].d[c];
     for (int c = 0; c < count; ++c) seed(first + c).d[c] = 0.0;
   }
+  if (nd == 0) {  // no pass ran
+    detail::forwardKinematics<double>(model, q, qd, qdd, values);
+    return;
+  }
+  auto value3 = [](const std::vector<detail::Vec3<Dual>>& from, std::vector<Vector3>& to) {
+    to.resize(from.size());
+    for (size_t b = 0; b < from.size(); ++b)
+      for (int i = 0; i < 3; ++i) to[b][i] = from[b][i].value;
+  };
+  values.rotation.resize(kinematics.rotation.size());
+  for (size_t b = 0; b < kinematics.rotation.size(); ++b)
+    for (int i = 0; i < 9; ++i) values.rotation[b].data()[i] = kinematics.rotation[b].data()[i].value;
+  value3(kinematics.origin, values.origin);
+  value3(kinematics.omega, values.omega);
+  value3(kinematics.velocity, values.velocity);
+  value3(kinematics.alpha, values.alpha);
+  value3(kinematics.acceleration, values.acceleration);
+  value3(kinematics.axis, values.axis);
 }
 
 /// dr/d(q_kin, qdot_kin) into the kinematic variables' columns, in closed form: they
@@ -54,12 +73,11 @@ void residualDynamicJacobian(const Model& model, ModelData& data, const Vector& 
 ///   r_s = n.e + (|w|^2 - (n.w)^2) / rho - l'' + 2 beta (n.w - l') + beta^2 (rho - l),
 /// dn/da = -(I - n n') / rho; and each joint row j on the hook's chain carries
 /// -lambda_s n.c_j (c_j = axis_j x (hook - origin_j), or axis_j for a prismatic joint).
-void residualKinematicJacobian(const Model& model, ModelData& data, const Vector& q, const Vector& qd,
-                               const Vector& qdd, const Vector& lambda) {
+/// `k`: the bodies' kinematics at (q, qdot, qdd).
+void residualKinematicJacobian(const Model& model, ModelData& data, const detail::BodyKinematics<double>& k,
+                               const Vector& q, const Vector& qd, const Vector& qdd, const Vector& lambda) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   const double beta = model.description().baumgarte_rate;
-  thread_local detail::BodyKinematics<double> k;
-  detail::forwardKinematics<double>(model, q, qd, qdd, k);
   Matrix& jac = data.residual_jacobian;
   jac.middleCols(nd, nq - nd).setZero();
   jac.middleCols(nq + nd, nq - nd).setZero();
@@ -116,9 +134,10 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   qd = x.tail(nq);
   qdd.resize(nq);
   qdd << data.acc_mult.head(nd), u;
-  if (2 * nd <= 4) residualDynamicJacobian<4>(model, data, q, qd, qdd, data.multipliers);
-  else residualDynamicJacobian<8>(model, data, q, qd, qdd, data.multipliers);
-  residualKinematicJacobian(model, data, q, qd, qdd, data.multipliers);
+  thread_local detail::BodyKinematics<double> kinematics;  // at (q, qd, qdd), from the dual pass
+  if (2 * nd <= 4) residualDynamicJacobian<4>(model, data, q, qd, qdd, data.multipliers, kinematics);
+  else residualDynamicJacobian<8>(model, data, q, qd, qdd, data.multipliers, kinematics);
+  residualKinematicJacobian(model, data, kinematics, q, qd, qdd, data.multipliers);
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
   thread_local Matrix k_inv_dr;  // K^-1 dr/dz = -dy/dz

@@ -52,6 +52,8 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
 }
 }  // namespace
 
+bool isInitialGuess(const std::string& name) { return name == "given" || name == "string_tracking"; }
+
 void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& where) {
   applyMap(node,
            {{"max_iterations", setter(o.max_iterations)},
@@ -90,7 +92,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
            where);
   if (o.steepest_metric != "cost" && o.steepest_metric != "identity")
     throw MorphError(where + ".steepest_metric: must be 'cost' or 'identity'");
-  if (o.initial_guess != "given" && o.initial_guess != "string_tracking")
+  if (!isInitialGuess(o.initial_guess))
     throw MorphError(where + ".initial_guess: must be 'given' or 'string_tracking'");
   if (!(o.string_tracking_bandwidth > 0)) throw MorphError(where + ".string_tracking_bandwidth: must be > 0 (rad/s)");
   if (o.max_iterations < 0) throw MorphError(where + ".max_iterations: must be >= 0");

@@ -205,12 +205,11 @@ ProjectionOutcome projectStringTracking(const MorphProblem& problem, double band
   // piecewise linear: the second derivative of a cubic spline) by central differences.
   TrajectoryPair desired{DenseTrajectory(nx), DenseTrajectory(nu)};
   Vector xd(nx), ud(nu), xd_rate(nx), qdd(nq), x_side(nx), u_before(nu), u_after(nu);
-  const double span = problem.end_time - problem.start_time;
+  const double h = 1e-6 * std::max(problem.end_time - problem.start_time, 1.0);
   for (const double t : problem.grid) {
     problem.desired->evaluate(t, xd, ud);
     problem.desired->evaluateAcceleration(t, qdd);
     xd_rate << xd.tail(nq), qdd;
-    const double h = 1e-6 * std::max(span, 1.0);
     const double before = std::max(problem.start_time, t - h), after = std::min(problem.end_time, t + h);
     problem.desired->evaluate(before, x_side, u_before);
     problem.desired->evaluate(after, x_side, u_after);

@@ -154,6 +154,10 @@ class SolveRun {
   bool startFrom(const TrajectoryPair& initial);
   /// Newton or steepest descent, and how far out, from the history.
   IterationPlan planIteration(int iteration);
+  /// The steepest direction's LQ settings: the far ones far from the optimum.
+  const SolverOptions& steepestOptions(const IterationPlan& plan) const {
+    return plan.far_out ? far_options_ : options_;
+  }
   /// The linearization about the iterate (kept while the iterate is).
   LocalModel& linearize(const IterationPlan& plan);
   /// The regulator (built about the iterate or kept), and on two threads a steepest
@@ -187,7 +191,6 @@ class SolveRun {
   std::optional<FeedbackGain> regulated_;
   double regulator_cost_ = 0.0;  // of the iterate `regulated_` was built about
   std::string retry_note_;       // for an iteration repeated with a new regulator
-  std::string initial_note_;     // why string tracking was not the first iterate
   int newton_not_before_ = 0, newton_wait_ = 1;
   long steepest_riccati_steps_ = 0;  // of the last steepest-descent Riccati (Newton's budget)
   double newton_retry_below_ = std::numeric_limits<double>::infinity();
@@ -207,13 +210,15 @@ class SolveRun {
   DescentDirection steepest_, direction_;
   LqOutcome steepest_lq_;
   CubicSpline newton_gains_;     // of a fresh Newton direction, for the next iteration
-  ProjectionOutcome accepted_;   // the first iterate, then each accepted trial
+  ProjectionOutcome accepted_;   // the accepted trial of the iteration in progress
   double gamma_ = 0.0;           // the accepted step
 };
 
 void SolveRun::finish(SolverStatus status, const std::string& message) {
   result_.status = status;
-  result_.message = message + initial_note_;
+  result_.message = message;
+  if (!result_.initial_guess_failure.empty())
+    result_.message += " (initial guess: the given curve; " + result_.initial_guess_failure + ")";
   result_.continuous_cost = result_.cost;
   if (status == SolverStatus::kCancelled && !result_.trajectory.x.empty()) {
     result_.message += kPromptStop;
@@ -255,7 +260,7 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
 }
 
 bool SolveRun::startFrom(const TrajectoryPair& initial) {
-  ProjectionOutcome& first = accepted_;
+  ProjectionOutcome first;
   if (options_.initial_guess == "string_tracking") {
     first = projectStringTracking(problem_, options_.string_tracking_bandwidth, options_, integrator_, cancel_);
     if (first.cancelled) return end(SolverStatus::kCancelled, "cancelled before the first iterate");
@@ -263,7 +268,6 @@ bool SolveRun::startFrom(const TrajectoryPair& initial) {
       result_.initial_guess = "string_tracking";
     } else {
       result_.initial_guess_failure = first.message;
-      initial_note_ = " (initial guess: the given curve; " + first.message + ")";
     }
   }
   if (result_.initial_guess.empty()) {
@@ -275,7 +279,7 @@ bool SolveRun::startFrom(const TrajectoryPair& initial) {
     if (first.cancelled) return end(SolverStatus::kCancelled, "cancelled before the first iterate");
     return end(SolverStatus::kFailed, "the initial trajectory cannot be simulated: " + first.message);
   }
-  result_.trajectory = first.trajectory;
+  result_.trajectory = std::move(first.trajectory);
   result_.cost = first.cost;
   return false;
 }
@@ -337,7 +341,7 @@ LocalModel& SolveRun::linearize(const IterationPlan& plan) {
 }
 
 bool SolveRun::regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& local) {
-  const SolverOptions& steepest_options = plan.far_out ? far_options_ : options_;
+  const SolverOptions& steepest_options = steepestOptions(plan);
   // A steepest-descent direction does not need the regulator: on two threads it is
   // computed beside it, on copies of the problem and iterate (per-object caches).
   steepest_ = DescentDirection();
@@ -380,7 +384,7 @@ bool SolveRun::regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& 
 }
 
 bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
-  const SolverOptions& steepest_options = plan.far_out ? far_options_ : options_;
+  const SolverOptions& steepest_options = steepestOptions(plan);
   bool try_newton = plan.try_newton;
   direction_ = DescentDirection();
   newton_gains_ = CubicSpline();

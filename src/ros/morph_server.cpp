@@ -82,7 +82,7 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
   if (!(g.tolerance >= 0) || !std::isfinite(g.tolerance))
     throw MorphError("goal.tolerance: must be a finite number >= 0 (0 = the server's tolerance)");
   if (g.tolerance > 0) job.config.options.tolerance = g.tolerance;
-  if (!g.initial_guess.empty() && g.initial_guess != "given" && g.initial_guess != "string_tracking")
+  if (!g.initial_guess.empty() && !isInitialGuess(g.initial_guess))
     throw MorphError("goal.initial_guess: unknown '" + g.initial_guess +
                      "' (\"given\", \"string_tracking\" or \"\" for the server's)");
   if (!g.initial_guess.empty()) job.config.options.initial_guess = g.initial_guess;

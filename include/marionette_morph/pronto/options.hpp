@@ -180,6 +180,10 @@ struct SolverOptions {
   double far_riccati_tolerance_scale = 10.0;
 };
 
+/// Whether `name` is a SolverOptions::initial_guess ("given" or "string_tracking"): the
+/// one check of the option's values, wherever it is set (YAML, CLI, action goal).
+bool isInitialGuess(const std::string& name);
+
 /// Overrides the fields present in the YAML mapping; throws MorphError naming an
 /// unknown key or a bad value.
 void applyOptions(const YAML::Node& node, SolverOptions& options, const std::string& where);
