@@ -4,10 +4,14 @@
 // Run: build/devel/lib/marionette_morph/bench_morph [--benchmark_filter=REGEX]
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cstdlib>
 #include <thread>
 
 #include "marionette_morph/core/allocator.hpp"
+#include "marionette_morph/core/model.hpp"
+#include "marionette_morph/core/paper_arm.hpp"
 #include "marionette_morph/io/csv.hpp"
 #include "marionette_morph/io/morph_job.hpp"
 
@@ -31,6 +35,30 @@ SourceMotion repeated(int times) {
   return m;
 }
 
+/// The time (s) of a fixed reference computation on this thread, the same for every
+/// benchmark: 20000 evaluations of the paper arm's f(x, u) and its Jacobians (the kind
+/// of scalar code a morph spends its time in) near its rest state, the fastest of three.
+/// This VM's speed changes by up to 2.5x within an hour for the same binary (the same
+/// instruction count); a morph's time divided by this, measured beside it, is a figure
+/// of the build more than of the moment.
+double referenceSeconds() {
+  static const Model arm(paperArmDescription());
+  ModelData data(arm);
+  const Vector u = Vector::Constant(arm.numInput(), 0.1);
+  double best = 1e300;
+  for (int repeat = 0; repeat < 3; ++repeat) {
+    Vector x = arm.restState();
+    const auto start = std::chrono::steady_clock::now();
+    for (int k = 0; k < 20000; ++k) {
+      computeDynamicsDerivatives(arm, data, x, u);
+      x[arm.numConfiguration()] = 1e-3 * (k % 7);  // a changing velocity, so nothing is hoisted
+      benchmark::DoNotOptimize(data.A.data());
+    }
+    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  return best;
+}
+
 /// Solves the morph of `motion` once per benchmark iteration (the optimizer's own wall
 /// time) and reports iterations, cost and the time per iteration split into its parts.
 void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMotion& motion) {
@@ -38,10 +66,13 @@ void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMo
   const TrajectoryPair initial = constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
                                                     Vector::Zero(problem.model->numInput()));
   SolverResult result;
+  double fastest_s = 1e300, reference_s = 1e300;
   for (auto _ : state) {
     ProntoSolver solver(problem, config.options);
     result = solver.solve(initial);
     state.SetIterationTime(result.wall_time_s);
+    fastest_s = std::min(fastest_s, result.wall_time_s);
+    reference_s = std::min(reference_s, referenceSeconds());  // outside the manual time
   }
   double linearization = 0, regulator = 0, direction = 0, line_search = 0;
   for (const IterationReport& r : result.history) {
@@ -57,6 +88,12 @@ void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMo
   state.counters["cost"] = result.cost;
   state.counters["wall_s"] = result.wall_time_s;
   state.counters["threads"] = config.options.threads;
+  // The fastest run, the fastest reference computation after a run (see
+  // referenceSeconds), and their ratio: both minima, so a transient stall of the VM in
+  // one run or one reference does not count.
+  state.counters["fastest_wall_s"] = fastest_s;
+  state.counters["reference_s"] = reference_s;
+  state.counters["fastest_in_references"] = fastest_s / reference_s;
   state.counters["linearization_s_per_it"] = linearization / n;  // A(t), B(t) tables
   state.counters["regulator_s_per_it"] = regulator / n;      // regulator Riccati (+ steepest direction beside it)
   state.counters["direction_s_per_it"] = direction / n;      // costate, Newton terms, descent Riccati
