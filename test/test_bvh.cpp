@@ -66,6 +66,15 @@ TEST(Bvh, HierarchyChannelsAndFramesAreRead) {
   EXPECT_DOUBLE_EQ(m.frames(0, 0), 3.0);         // positions stay as they are
 }
 
+TEST(Bvh, AByteOrderMarkIsSkipped) {
+  // Some exporters write UTF-8 text with a byte-order mark before HIERARCHY.
+  const BvhMotion plain = parseBvh(kTwoJoints, "test.bvh");
+  const BvhMotion marked = parseBvh(std::string("\xEF\xBB\xBF") + kTwoJoints, "marked.bvh");
+  ASSERT_EQ(marked.joints.size(), plain.joints.size());
+  EXPECT_EQ(marked.joints[0].name, "Hips");
+  EXPECT_EQ(marked.frames, plain.frames);
+}
+
 TEST(Bvh, RootTranslationInAnyOrderAndRotationsComposeInListedOrder) {
   const BvhMotion m = parseBvh(kTwoJoints, "test.bvh");
   // Frame 0: root at (x, y, z) = (1, 2, 3) (listed Z X Y), turned 90 degrees about z.

@@ -8,6 +8,7 @@
 #include "marionette_morph/mapping/smoothing.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <random>
 
@@ -117,6 +118,22 @@ TEST(DesiredTrajectory, TimesRoundedToMicrosecondsDoNotRoughenTheDesiredInputs) 
   // Rounded times come back uniform.
   const std::vector<double> restored = unroundedSampleTimes(rounded.times);
   for (size_t k = 0; k < restored.size(); ++k) ASSERT_NEAR(restored[k], k / 120.0, 1e-12) << k;
+}
+
+TEST(SourceCsv, AByteOrderMarkAndWindowsLineEndsReadAsThePlainFile) {
+  // Spreadsheet programs save "CSV UTF-8" with a byte-order mark, and Windows with CRLF.
+  const std::string path = testing::packagePath("data/waving-arm.csv");
+  const SourceMotion plain = readSourceCsv(path);
+  std::ifstream in(path);
+  std::string text, line;
+  while (std::getline(in, line)) text += line + "\r\n";
+  const std::string marked_path = ::testing::TempDir() + "marked.csv";
+  std::ofstream(marked_path) << "\xEF\xBB\xBF" << text;
+  const SourceMotion marked = readSourceCsv(marked_path);
+  EXPECT_EQ(marked.joints, plain.joints);
+  EXPECT_EQ(marked.times, plain.times);
+  EXPECT_EQ(marked.positions, plain.positions);
+  std::remove(marked_path.c_str());
 }
 
 TEST(Smoothing, KeepsSlowMotionAndLinesRemovesFastNoise) {

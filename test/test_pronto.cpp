@@ -1092,5 +1092,42 @@ TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
   EXPECT_GT(s.max_position_error[1], 0.1);
 }
 
+TEST(Solver, AMotionThatHoldsTheRestPoseOrMovesBelowTheTolerancesConvergesAtOnce) {
+  // A source that holds the arm's rest pose (a "hold still" clip) has a cost at round-off
+  // (about 1e-32), and one that moves by 1e-7 rad a cost of a few 1e-12: below what a
+  // descent step integrated at the LQ solves' absolute tolerance (1e-6) can resolve. A
+  // relative test on Dh.zeta chased noise there (the rest clip ended line_search_failed,
+  // blaming the regulator; the 1e-7 rad one after 2 iterations): converged, and said why.
+  // A motion just above that floor (1e-4 rad) is still optimized.
+  for (const double amplitude : {0.0, 1e-7, 1e-4}) {
+    SourceMotion motion;
+    motion.origin = "hold";
+    motion.joints = {"shoulder", "elbow"};
+    motion.positions.resize(501, 2);
+    for (int k = 0; k <= 500; ++k) {
+      motion.times.push_back(0.01 * k);
+      motion.positions.row(k) << amplitude * std::sin(0.01 * k), 0.5;
+    }
+    const MorphConfig config = loadMorphConfig("paper_arm");
+    const MorphProblem problem = buildMorphProblem(config, motion);
+    const SolverResult r = ProntoSolver(problem, config.options)
+                               .solve(constantTrajectory(problem.start_time, problem.end_time, problem.initial_state,
+                                                         Vector::Zero(2)));
+    SCOPED_TRACE("amplitude " + std::to_string(amplitude));
+    ASSERT_EQ(r.status, SolverStatus::kConverged) << r.message;
+    const bool floor_case = amplitude < 1e-6;
+    EXPECT_EQ(r.message.find("below what a descent step resolves") != std::string::npos, floor_case) << r.message;
+    EXPECT_EQ(r.message.find("not resampled"), std::string::npos) << r.message;
+    if (floor_case) {
+      EXPECT_EQ(r.iterations, 0);
+      EXPECT_LT(r.cost, 1e-10);
+    } else {
+      EXPECT_GT(r.iterations, 0);
+      EXPECT_LT(r.cost, 0.1 * r.history.front().cost) << "the 1e-4 rad motion was not optimized";
+    }
+    EXPECT_LT(sampleResult(problem, r.trajectory).max_loop_residual, 1e-9);
+  }
+}
+
 }  // namespace
 }  // namespace marionette_morph

@@ -1,5 +1,7 @@
 #include "marionette_morph/io/bvh.hpp"
 
+#include "byte_order_mark.hpp"
+
 #include <Eigen/Geometry>
 #include <cerrno>
 #include <cmath>
@@ -199,7 +201,9 @@ std::vector<Vector3> BvhMotion::worldPositions(int frame) const {
 }
 
 BvhMotion parseBvh(const std::string& text, const std::string& origin) {
-  Tokenizer tok(text, origin);
+  std::string unmarked = text;
+  stripByteOrderMark(unmarked);
+  Tokenizer tok(unmarked, origin);
   BvhMotion motion;
   motion.origin = origin;
   tok.expect("HIERARCHY", "at the start of a BVH file");

@@ -1,5 +1,7 @@
 #include "marionette_morph/io/csv.hpp"
 
+#include "byte_order_mark.hpp"
+
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -33,7 +35,7 @@ SourceMotion readSourceCsv(const std::string& path) {
   int line_number = 0;
   std::vector<std::string> header;
   while (std::getline(in, line)) {
-    ++line_number;
+    if (++line_number == 1) stripByteOrderMark(line);
     if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
     header = splitFields(line);
     break;

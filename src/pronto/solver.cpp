@@ -84,6 +84,11 @@ class SolveRun {
     far_options_.riccati_integration.max_step =
         std::max(options_.riccati_integration.max_step, options_.far_linearization_spacing);
     iterate_tolerance_ = options_.state_integration.relative_tolerance;
+    cost_floor_ = costResolution(options_.state_integration.absolute_tolerance);
+    // A step moves the state by the descent direction, integrated at the LQ solves'
+    // absolute tolerance: below the cost of a state error of that size no progress is resolved.
+    resolved_floor_ = costResolution(std::max(options_.state_integration.absolute_tolerance,
+                                              options_.riccati_integration.absolute_tolerance));
   }
 
   SolverResult solve(const TrajectoryPair& initial) {
@@ -131,8 +136,22 @@ class SolveRun {
     return s;
   }
   bool cancelled() const { return cancel_ && cancel_->load(); }
+  /// The cost of a state error of `absolute_tolerance` in every component, over the
+  /// horizon and at its end: the least cost an integration at that tolerance resolves.
+  double costResolution(double absolute_tolerance) const {
+    const CostWeights& w = problem_.weights;
+    return absolute_tolerance * absolute_tolerance *
+           ((problem_.end_time - problem_.start_time) * w.state.sum() + w.terminal.sum());
+  }
   bool withinTolerance(double descent) const {
     return std::abs(descent) <= options_.tolerance * std::max(result_.cost, 1e-300);
+  }
+  /// The cost's integration noise: the projections' relative tolerance times the cost,
+  /// plus what state errors e of the absolute tolerance make of it: the cost's absolute
+  /// resolution, and the cross term 2 int (x - x_d)' Q e, at most 2 sqrt(cost * resolution).
+  double costNoise() const {
+    const double cost = std::abs(result_.cost);
+    return options_.state_integration.relative_tolerance * cost + 2.0 * std::sqrt(cost * cost_floor_) + cost_floor_;
   }
   /// Ends the iteration in progress: its report joins the history and goes to the callback.
   void emit() {
@@ -197,6 +216,8 @@ class SolveRun {
   // The relative tolerance result_.cost was integrated at: an accepted trial's (looser far
   // from the optimum), or the state tolerance.
   double iterate_tolerance_ = 0.0;
+  double cost_floor_ = 0.0;      // the cost's absolute resolution (see the constructor)
+  double resolved_floor_ = 0.0;  // the least cost whose decrease a descent step resolves
   // The feedback gain of the last fresh Newton direction, if it took a full step in the
   // quadratic phase (SolverOptions::newton_gain_reuse_ratio): for the next iteration only.
   std::optional<CubicSpline> kept_newton_gain_;
@@ -243,7 +264,9 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
     if (lq.cancelled || sampled.cancelled) {
       result_.status = SolverStatus::kCancelled;
       result_.message = "cancelled while resampling the result (" + message + ")" + kPromptStop;
-    } else if (lq.ok && sampled.ok && sampled.cost <= kMaxResampledCostRatio * result_.cost) {
+    } else if (lq.ok && sampled.ok &&
+               sampled.cost <= kMaxResampledCostRatio * result_.cost +
+                                   costResolution(options_.output_integration.absolute_tolerance)) {
       result_.trajectory = std::move(sampled.trajectory);
       result_.cost = sampled.cost;
     } else {
@@ -482,11 +505,25 @@ bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
 bool SolveRun::checkStop(int iteration) {
   if (withinTolerance(direction_.descent)) {
     emit();
-    return end(SolverStatus::kConverged,
-               "converged: |Dh.zeta| = " + std::to_string(std::abs(direction_.descent)) + " <= tolerance * cost");
+    char text[100];
+    std::snprintf(text, sizeof text, "converged: |Dh.zeta| = %.6g <= tolerance * cost", std::abs(direction_.descent));
+    return end(SolverStatus::kConverged, text);
   }
-  // The cost's integration noise: about the projections' relative tolerance times h.
-  const double cost_noise = options_.state_integration.relative_tolerance * std::abs(result_.cost);
+  // A cost below what a step resolves (a motion the marionette performs to within the
+  // integrations' absolute tolerance, e.g. one that holds the rest pose): no decrease
+  // can be measured, so none is sought (a relative test on Dh.zeta would chase noise).
+  if (result_.cost < resolved_floor_) {
+    emit();
+    char text[300];
+    std::snprintf(text, sizeof text,
+                  "converged: the cost %.3g is below what a descent step resolves, %.3g (the cost of a state error "
+                  "of the integrations' absolute tolerance, %.3g, everywhere): the marionette performs the desired "
+                  "motion to that tolerance",
+                  result_.cost, resolved_floor_,
+                  std::max(options_.state_integration.absolute_tolerance, options_.riccati_integration.absolute_tolerance));
+    return end(SolverStatus::kConverged, text);
+  }
+  const double cost_noise = costNoise();
   if (direction_.descent >= 0.0) {
     // A steepest Dh.zeta is -zeta' W zeta < 0 in exact arithmetic: a non-negative one
     // at the level of the cost's integration error is the derivative's own resolution.
@@ -518,7 +555,7 @@ SearchEnd SolveRun::lineSearch() {
   // noise (about the state tolerance times the cost): trials below it are pointless.
   const DescentDirection& direction = direction_;
   const FeedbackGain& regulator = *regulator_;
-  const double cost_noise = options_.state_integration.relative_tolerance * std::abs(result_.cost);
+  const double cost_noise = costNoise();
   bool accepted = false;
   double gamma = 1.0;
   if (report_.method == DescentMethod::kSteepest && !result_.history.empty() && result_.history.back().step > 0.0)
