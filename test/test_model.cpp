@@ -409,6 +409,47 @@ TEST(ModelFile, ThePuppetHasTheSpecsVariablesAndHangsInAStableEquilibrium) {
   EXPECT_LT((data.B - B).lpNorm<Eigen::Infinity>(), 1e-5 * std::max(1.0, B.lpNorm<Eigen::Infinity>()));
 }
 
+TEST(Derivatives, ThePuppetsNewtonHessiansAreTheFiniteDifferencesOfItsJacobians) {
+  // The Hessians difference the gradient p' [A B] taken through one transposed KKT solve,
+  // -(dr/dz)' K^-T (p, 0), not through A and B: on the puppet (six strings, a floating
+  // torso) they must be the differences of p' [A B] from the Jacobians themselves.
+  const Model puppet(loadModelDescription(modelFilePath("puppet")));
+  ModelData data(puppet), scratch(puppet);
+  std::mt19937 rng(17);
+  const int nq = puppet.numConfiguration(), nd = puppet.numDynamic(), nx = puppet.numState(), nu = puppet.numInput();
+  for (int trial = 0; trial < 3; ++trial) {
+    const Vector x = randomState(puppet, rng, true);
+    const Vector u = randomVector(nu, rng, 2.0);
+    const Vector p = randomVector(nx, rng, 1.0);
+    computeDynamicsSecondDerivatives(puppet, data, x, u, p);
+    auto gradient = [&](const Vector& xx) {  // (A' p, B' p) over the dynamic rows
+      computeDynamicsDerivatives(puppet, scratch, xx, u);
+      Vector g(nx + nu);
+      g << scratch.A.middleRows(nq, nd).transpose() * p.segment(nq, nd),
+          scratch.B.middleRows(nq, nd).transpose() * p.segment(nq, nd);
+      return g;
+    };
+    Matrix oracle_xx(nx, nx), oracle_xu(nx, nu);
+    for (int j = 0; j < nx; ++j) {
+      const double h = 1e-6 * (1.0 + std::abs(x[j]));
+      Vector up = x, down = x;
+      up[j] += h;
+      down[j] -= h;
+      const Vector dg = (gradient(up) - gradient(down)) / (2 * h);
+      oracle_xx.col(j) = dg.head(nx);
+      oracle_xu.row(j) = dg.tail(nu).transpose();
+    }
+    oracle_xx = 0.5 * (oracle_xx + oracle_xx.transpose()).eval();
+    const double scale = 1.0 + oracle_xx.cwiseAbs().maxCoeff();
+    EXPECT_LT((data.hess_xx - oracle_xx).cwiseAbs().maxCoeff(), 1e-5 * scale) << "trial " << trial;
+    EXPECT_LT((data.hess_xu - oracle_xu).cwiseAbs().maxCoeff(), 1e-5 * scale) << "trial " << trial;
+    // data is left at (x, u): its Jacobians are those of x.
+    computeDynamicsDerivatives(puppet, scratch, x, u);
+    EXPECT_LT((data.A - scratch.A).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + scratch.A.cwiseAbs().maxCoeff()));
+    EXPECT_LT((data.xdot - scratch.xdot).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + scratch.xdot.cwiseAbs().maxCoeff()));
+  }
+}
+
 TEST(SmallLu, SolvesPivotingSystemsAndRefusesAZeroPivot) {
   std::mt19937 rng(11);
   for (const int n : {1, 2, 3, 4, 5, 7, 8, 17, 36, 44, 45}) {  // the four-column blocks and their remainders
@@ -427,6 +468,9 @@ TEST(SmallLu, SolvesPivotingSystemsAndRefusesAZeroPivot) {
     Vector solved = b;
     lu.solveInPlace(solved);
     EXPECT_LT((solved - x).norm(), 1e-9 * (1.0 + x.norm())) << n;
+    Vector transposed = a.transpose() * x;  // a' x = b', through the same factors
+    lu.solveTransposeInPlace(transposed);
+    EXPECT_LT((transposed - x).norm(), 1e-9 * (1.0 + x.norm())) << n;
     Matrix block = randomMatrix(n, 5), rhs = a * block;  // both block paths (n < 16 and n >= 16)
     lu.solveInPlace(rhs);
     EXPECT_LT((rhs - block).norm(), 1e-9 * (1.0 + block.norm())) << n;

@@ -118,16 +118,15 @@ void residualKinematicJacobian(const Model& model, ModelData& data, const detail
     jac(row, nq + li) -= 2.0 * beta;
   }
 }
-}  // namespace
 
-// dr/dz column blocks:
+// dr/dz column blocks, into data.residual_jacobian (after computeDynamics at (x, u)):
 //  - (q_dyn, qdot_dyn): forward-mode dual numbers; (q_kin, qdot_kin): closed form (they
 //    enter only through the strings' anchors and lengths);
 //  - u: the string rows' phi_ddot = J qdd + ... is affine in the kinematic accelerations
 //    with their constraint-Jacobian columns as coefficients; the joint rows do not see u.
-void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+void residualJacobian(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
-  const int nx = model.numState(), nu = model.numInput(), ns = model.numStrings();
+  const int nu = model.numInput(), ns = model.numStrings();
   computeDynamics(model, data, x, u);  // also factorizes K, solves y and keeps the constraint Jacobian
   thread_local Vector q, qd, qdd;
   q = x.head(nq);
@@ -140,6 +139,27 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   residualKinematicJacobian(model, data, kinematics, q, qd, qdd, data.multipliers);
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
+}
+
+/// g = (A_dyn' p, B_dyn' p) at (x, u), the gradient of p' q_dyn_ddot(x, u) (p: one
+/// entry per dynamic variable): with dy/dz = -K^-1 dr/dz, g = -(dr/dz)' K^-T (p, 0), one
+/// transposed KKT solve instead of K^-1 dr/dz's column by column (a fifth of the
+/// puppet's Jacobian).
+void costateGradient(const Model& model, ModelData& data, const Vector& x, const Vector& u, const Vector& p,
+                     Vector& g) {
+  residualJacobian(model, data, x, u);
+  thread_local Vector weight;
+  weight.setZero(data.residual_jacobian.rows());
+  weight.head(model.numDynamic()) = p;
+  data.kkt_lu.solveTransposeInPlace(weight);
+  g.noalias() = -data.residual_jacobian.transpose() * weight;
+}
+}  // namespace
+
+void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+  const int nq = model.numConfiguration(), nd = model.numDynamic();
+  const int nx = model.numState(), nu = model.numInput();
+  residualJacobian(model, data, x, u);
   thread_local Matrix k_inv_dr;  // K^-1 dr/dz = -dy/dz
   k_inv_dr = data.residual_jacobian;
   data.kkt_lu.solveInPlace(k_inv_dr);
@@ -154,29 +174,25 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
 void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const Vector& x,
                                       const Vector& u, const Vector& costate) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
-  const int nx = model.numState();
+  const int nx = model.numState(), nu = model.numInput();
   // Gradient of costate' f: only the q_dyn_ddot rows of f are nonlinear. Its
-  // derivatives by forward differences of the exact (dual-number) first derivatives:
-  // the step sqrt(eps) balances truncation and round-off to ~1e-8 relative.
+  // derivatives by forward differences of the exact (dual-number) gradient: the step
+  // sqrt(eps) balances truncation and round-off to ~1e-8 relative.
   const Vector p_acc = costate.segment(nq, nd);
-  computeDynamicsDerivatives(model, data, x, u);
-  const Vector gx = data.A.middleRows(nq, nd).transpose() * p_acc;
-  const Vector gu = data.B.middleRows(nq, nd).transpose() * p_acc;
-  const Matrix a_at_x = data.A, b_at_x = data.B;  // restored below: data stays at (x, u)
+  thread_local Vector g0, g;
+  costateGradient(model, data, x, u, p_acc, g0);
   Vector xp = x;
   for (int j = 0; j < nx; ++j) {
     const double h = 1.5e-8 * (1.0 + std::abs(x[j]));
     xp[j] = x[j] + h;
-    computeDynamicsDerivatives(model, data, xp, u);
-    data.hess_xx.col(j) = (data.A.middleRows(nq, nd).transpose() * p_acc - gx) / h;
-    data.hess_xu.row(j) = ((data.B.middleRows(nq, nd).transpose() * p_acc - gu) / h).transpose();
+    costateGradient(model, data, xp, u, p_acc, g);
+    data.hess_xx.col(j) = (g.head(nx) - g0.head(nx)) / h;
+    data.hess_xu.row(j) = ((g.tail(nu) - g0.tail(nu)) / h).transpose();
     xp[j] = x[j];
   }
   data.hess_xx = 0.5 * (data.hess_xx + data.hess_xx.transpose()).eval();
   data.hess_uu.setZero();  // f is affine in u
-  computeDynamics(model, data, x, u);  // leave data consistent with (x, u)
-  data.A = a_at_x;
-  data.B = b_at_x;
+  computeDynamicsDerivatives(model, data, x, u);  // leave data at (x, u), A and B included
 }
 
 }  // namespace marionette_morph

@@ -142,8 +142,9 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
 
 /// The Hessians of the scalar costate' f(x, u) with respect to (x, u), for the Newton
 /// model (hess_xx, hess_xu, hess_uu). Forward differences (step sqrt(eps) relative) of
-/// the exact gradient costate' [A B] in the state's directions (hess_xx symmetrized); f
-/// is affine in u, so hess_uu is zero. Leaves data at (x, u).
+/// the exact gradient costate' [A B] in the state's directions (hess_xx symmetrized),
+/// each gradient through one transposed KKT solve, -(dr/dz)' K^-T (costate_acc, 0); f
+/// is affine in u, so hess_uu is zero. Leaves data at (x, u), A and B included.
 void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const Vector& x,
                                       const Vector& u, const Vector& costate);
 

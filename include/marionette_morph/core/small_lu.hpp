@@ -112,6 +112,15 @@ class SmallLu {
     lu_.triangularView<Eigen::Upper>().solveInPlace(b);
   }
 
+  /// b := a^-T b (a' = U' L' P: U' y = b, L' z = y, b = P' z). For the occasional
+  /// transposed system (a gradient through the KKT matrix), so Eigen's triangular solves.
+  void solveTransposeInPlace(Eigen::Ref<Vector> b) const {
+    lu_.triangularView<Eigen::Upper>().transpose().solveInPlace(b);
+    lu_.triangularView<Eigen::UnitLower>().transpose().solveInPlace(b);
+    for (int k = static_cast<int>(pivot_.size()) - 1; k >= 0; --k)
+      if (pivot_[k] != k) std::swap(b[k], b[pivot_[k]]);
+  }
+
   /// The factors: L below the diagonal (unit diagonal implied), U on and above it.
   const Matrix& matrixLU() const { return lu_; }
 
