@@ -16,7 +16,11 @@ namespace marionette_morph {
 namespace {
 /// dr/d(q_dyn, qdot_dyn) into the dynamic variables' columns of data.residual_jacobian
 /// (q_dyn: 0..nd-1, qdot_dyn: nq..nq+nd-1) by forward-mode dual numbers, `Chunk`
-/// directions per pass (4 for small models, 8 otherwise: few idle derivative lanes).
+/// directions per pass (4, 8 or 16 by the model's size: few idle derivative lanes, and
+/// for larger models fewer passes over the value parts; the puppet's 44 directions in
+/// three passes of 16 took its Jacobian 4 to 6 % less time than six of 8, and its
+/// 1.0-1.5 s window on one thread 4.73 -> 4.51 G instructions; passes of 12 or 22 ran
+/// slower, 22 despite fewer instructions).
 /// Exact: r is transcendental in q and a quadratic polynomial in qdot. `values` receives
 /// the bodies' kinematics at (q, qdot, qdd): the dual numbers' value parts.
 template <int Chunk>
@@ -135,7 +139,8 @@ void residualJacobian(const Model& model, ModelData& data, const Vector& x, cons
   qdd << data.acc_mult.head(nd), u;
   thread_local detail::BodyKinematics<double> kinematics;  // at (q, qd, qdd), from the dual pass
   if (2 * nd <= 4) residualDynamicJacobian<4>(model, data, q, qd, qdd, data.multipliers, kinematics);
-  else residualDynamicJacobian<8>(model, data, q, qd, qdd, data.multipliers, kinematics);
+  else if (2 * nd <= 8) residualDynamicJacobian<8>(model, data, q, qd, qdd, data.multipliers, kinematics);
+  else residualDynamicJacobian<16>(model, data, q, qd, qdd, data.multipliers, kinematics);
   residualKinematicJacobian(model, data, kinematics, q, qd, qdd, data.multipliers);
   data.residual_jacobian.rightCols(nu).topRows(nd).setZero();
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
