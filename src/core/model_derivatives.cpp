@@ -18,7 +18,7 @@ namespace {
 /// (q_dyn: 0..nd-1, qdot_dyn: nq..nq+nd-1) by forward-mode dual numbers, `Chunk`
 /// directions per pass (4, 8 or 16 by the model's size: few idle derivative lanes, and
 /// for larger models fewer passes over the value parts; the puppet's 44 directions in
-/// three passes of 16 took its Jacobian 4 to 6 % less time than six of 8, and its
+/// three passes of 16 took its Jacobian 2 to 7 % less time than six of 8, and its
 /// 1.0-1.5 s window on one thread 4.73 -> 4.51 G instructions; passes of 12 or 22 ran
 /// slower, 22 despite fewer instructions).
 /// Exact: r is transcendental in q and a quadratic polynomial in qdot. `values` receives
@@ -146,25 +146,22 @@ void residualJacobian(const Model& model, ModelData& data, const Vector& x, cons
   data.residual_jacobian.rightCols(nu).bottomRows(ns) = data.constraint_jacobian.rightCols(nu);
 }
 
-/// g = (A_dyn' p, B_dyn' p) at (x, u), the gradient of p' q_dyn_ddot(x, u) (p: one
-/// entry per dynamic variable): with dy/dz = -K^-1 dr/dz, g = -(dr/dz)' K^-T (p, 0), one
-/// transposed KKT solve instead of K^-1 dr/dz's column by column (a fifth of the
-/// puppet's Jacobian).
-void costateGradient(const Model& model, ModelData& data, const Vector& x, const Vector& u, const Vector& p,
-                     Vector& g) {
-  residualJacobian(model, data, x, u);
+/// g = (A_dyn' p, B_dyn' p), the gradient of p' q_dyn_ddot(x, u) (p: one entry per
+/// dynamic variable), from data's residual Jacobian and KKT factors at (x, u): with
+/// dy/dz = -K^-1 dr/dz, g = -(dr/dz)' K^-T (p, 0), one transposed KKT solve instead of
+/// K^-1 dr/dz's column by column (a fifth of the puppet's Jacobian).
+void costateGradient(const Model& model, ModelData& data, const Vector& p, Vector& g) {
   thread_local Vector weight;
   weight.setZero(data.residual_jacobian.rows());
   weight.head(model.numDynamic()) = p;
   data.kkt_lu.solveTransposeInPlace(weight);
   g.noalias() = -data.residual_jacobian.transpose() * weight;
 }
-}  // namespace
 
-void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+/// A and B from data's residual Jacobian and KKT factors at (x, u).
+void jacobiansFromResidual(const Model& model, ModelData& data) {
   const int nq = model.numConfiguration(), nd = model.numDynamic();
   const int nx = model.numState(), nu = model.numInput();
-  residualJacobian(model, data, x, u);
   thread_local Matrix k_inv_dr;  // K^-1 dr/dz = -dy/dz
   k_inv_dr = data.residual_jacobian;
   data.kkt_lu.solveInPlace(k_inv_dr);
@@ -174,6 +171,12 @@ void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vecto
   data.A.block(nq, 0, nd, nx) = -k_inv_dr.topLeftCorner(nd, nx);
   data.B.block(nq, 0, nd, nu) = -k_inv_dr.block(0, nx, nd, nu);
   data.B.bottomRows(nu).setIdentity();
+}
+}  // namespace
+
+void computeDynamicsDerivatives(const Model& model, ModelData& data, const Vector& x, const Vector& u) {
+  residualJacobian(model, data, x, u);
+  jacobiansFromResidual(model, data);
 }
 
 void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const Vector& x,
@@ -185,19 +188,26 @@ void computeDynamicsSecondDerivatives(const Model& model, ModelData& data, const
   // sqrt(eps) balances truncation and round-off to ~1e-8 relative.
   const Vector p_acc = costate.segment(nq, nd);
   thread_local Vector g0, g;
-  costateGradient(model, data, x, u, p_acc, g0);
+  thread_local Matrix a_at_x, b_at_x;  // restored below: data stays at (x, u)
+  computeDynamicsDerivatives(model, data, x, u);
+  costateGradient(model, data, p_acc, g0);
+  a_at_x = data.A;
+  b_at_x = data.B;
   Vector xp = x;
   for (int j = 0; j < nx; ++j) {
     const double h = 1.5e-8 * (1.0 + std::abs(x[j]));
     xp[j] = x[j] + h;
-    costateGradient(model, data, xp, u, p_acc, g);
+    residualJacobian(model, data, xp, u);
+    costateGradient(model, data, p_acc, g);
     data.hess_xx.col(j) = (g.head(nx) - g0.head(nx)) / h;
     data.hess_xu.row(j) = ((g.tail(nu) - g0.tail(nu)) / h).transpose();
     xp[j] = x[j];
   }
   data.hess_xx = 0.5 * (data.hess_xx + data.hess_xx.transpose()).eval();
   data.hess_uu.setZero();  // f is affine in u
-  computeDynamicsDerivatives(model, data, x, u);  // leave data at (x, u), A and B included
+  computeDynamics(model, data, x, u);  // leave data at (x, u)
+  data.A = a_at_x;
+  data.B = b_at_x;
 }
 
 }  // namespace marionette_morph

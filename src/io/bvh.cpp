@@ -24,7 +24,8 @@ class Tokenizer {
       if (!token.empty()) tokens_.push_back({token, line});
       token.clear();
     };
-    for (const char c : text) {
+    for (size_t i = byteOrderMarkLength(text); i < text.size(); ++i) {
+      const char c = text[i];
       if (c == '\n') { flush(); ++line; }
       else if (std::isspace(static_cast<unsigned char>(c))) flush();
       else if (c == '{' || c == '}') { flush(); tokens_.push_back({std::string(1, c), line}); }
@@ -201,9 +202,7 @@ std::vector<Vector3> BvhMotion::worldPositions(int frame) const {
 }
 
 BvhMotion parseBvh(const std::string& text, const std::string& origin) {
-  std::string unmarked = text;
-  stripByteOrderMark(unmarked);
-  Tokenizer tok(unmarked, origin);
+  Tokenizer tok(text, origin);
   BvhMotion motion;
   motion.origin = origin;
   tok.expect("HIERARCHY", "at the start of a BVH file");

@@ -6,9 +6,9 @@
 
 namespace marionette_morph {
 
-/// Removes a leading UTF-8 byte-order mark (EF BB BF) from `text`, if any.
-inline void stripByteOrderMark(std::string& text) {
-  if (text.size() >= 3 && text.compare(0, 3, "\xEF\xBB\xBF") == 0) text.erase(0, 3);
+/// The length of a leading UTF-8 byte-order mark (EF BB BF) in `text`: 3, or 0 if none.
+inline size_t byteOrderMarkLength(const std::string& text) {
+  return text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
 }
 
 }  // namespace marionette_morph

@@ -35,7 +35,7 @@ SourceMotion readSourceCsv(const std::string& path) {
   int line_number = 0;
   std::vector<std::string> header;
   while (std::getline(in, line)) {
-    if (++line_number == 1) stripByteOrderMark(line);
+    if (++line_number == 1) line.erase(0, byteOrderMarkLength(line));
     if (line.find_first_not_of(" \t\r") == std::string::npos || line[0] == '#') continue;
     header = splitFields(line);
     break;

@@ -87,8 +87,9 @@ class SolveRun {
     cost_floor_ = costResolution(options_.state_integration.absolute_tolerance);
     // A step moves the state by the descent direction, integrated at the LQ solves'
     // absolute tolerance: below the cost of a state error of that size no progress is resolved.
-    resolved_floor_ = costResolution(std::max(options_.state_integration.absolute_tolerance,
-                                              options_.riccati_integration.absolute_tolerance));
+    resolved_tolerance_ =
+        std::max(options_.state_integration.absolute_tolerance, options_.riccati_integration.absolute_tolerance);
+    resolved_floor_ = costResolution(resolved_tolerance_);
   }
 
   SolverResult solve(const TrajectoryPair& initial) {
@@ -217,7 +218,8 @@ class SolveRun {
   // from the optimum), or the state tolerance.
   double iterate_tolerance_ = 0.0;
   double cost_floor_ = 0.0;      // the cost's absolute resolution (see the constructor)
-  double resolved_floor_ = 0.0;  // the least cost whose decrease a descent step resolves
+  double resolved_tolerance_ = 0.0;  // the larger absolute tolerance of projections and LQ solves
+  double resolved_floor_ = 0.0;      // the least cost whose decrease a descent step resolves
   // The feedback gain of the last fresh Newton direction, if it took a full step in the
   // quadratic phase (SolverOptions::newton_gain_reuse_ratio): for the next iteration only.
   std::optional<CubicSpline> kept_newton_gain_;
@@ -519,8 +521,7 @@ bool SolveRun::checkStop(int iteration) {
                   "converged: the cost %.3g is below what a descent step resolves, %.3g (the cost of a state error "
                   "of the integrations' absolute tolerance, %.3g, everywhere): the marionette performs the desired "
                   "motion to that tolerance",
-                  result_.cost, resolved_floor_,
-                  std::max(options_.state_integration.absolute_tolerance, options_.riccati_integration.absolute_tolerance));
+                  result_.cost, resolved_floor_, resolved_tolerance_);
     return end(SolverStatus::kConverged, text);
   }
   const double cost_noise = costNoise();
