@@ -56,6 +56,7 @@ add_library(marionette_morph_core STATIC
   src/core/paper_arm.cpp
   src/core/statics.cpp
   src/core/allocator.cpp
+  src/core/lyapunov.cpp
   src/integration/dense_trajectory.cpp
   src/integration/cvodes_integrator.cpp
   src/pronto/problem.cpp

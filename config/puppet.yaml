@@ -123,6 +123,11 @@ optimizer:
   # The regulator Riccati too (Adams; its steps are set by stability, not accuracy):
   # 10 ms steps at most.
   regulator_integration: {stiff: false, max_step: 0.01}
+  # The direction's forward pass at the Riccati's settings, recorded at the grid: at
+  # 1e-6 / 1e-7 the 2 s windows take the same iterations (6 and 23 against 6 and 22),
+  # and recording every step end (its slope then what Dh.zeta says, not half of it) left
+  # the 10 s windows where they end at 1.4 GB against 0.5 GB.
+  direction_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4, record_refinement: 0}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
   # tabulated at every 10 ms knot of the grid-stored iterates, near the optimum and far
   # from it alike (the far economies, 40 ms knots and looser LQ solves, gave steepest

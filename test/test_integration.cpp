@@ -6,7 +6,9 @@
 #include <random>
 
 #include "marionette_morph/core/cubic_spline.hpp"
+#include "marionette_morph/core/lyapunov.hpp"
 #include "marionette_morph/integration/ode.hpp"
+#include "marionette_morph/pronto/lq_solvers.hpp"
 
 namespace marionette_morph {
 namespace {
@@ -437,6 +439,121 @@ class SampledDrive : public OdeSystem {
   std::vector<double> grid_;
   double t_k_ = 0.0, t_next_ = 1.0, u_k_ = 0.0, u_next_ = 0.0;
 };
+
+/// A closed loop with fast and slow, real and oscillatory modes: eigenvalues -1, -3 +- 5i,
+/// -400 and -2000 +- 300i, mixed by a random similarity (not normal).
+Matrix stiffClosedLoop(int n, std::mt19937& rng) {
+  Matrix d = Matrix::Zero(n, n);
+  const double real[] = {-1.0, -3.0, -400.0, -2000.0};
+  const double imag[] = {0.0, 5.0, 0.0, 300.0};
+  for (int i = 0, k = 0; i < n; ++k) {
+    const double re = real[k % 4], im = imag[k % 4];
+    if (im != 0.0 && i + 1 < n) {
+      d.block<2, 2>(i, i) << re, im, -im, re;
+      i += 2;
+    } else {
+      d(i, i) = re;
+      i += 1;
+    }
+  }
+  std::normal_distribution<double> normal;
+  Matrix v(n, n);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) v(i, j) = (i == j ? 2.0 : 0.0) + 0.3 * normal(rng);
+  return v * d * v.inverse();
+}
+
+TEST(LyapunovNewton, SolvesTheShiftedLyapunovAndTransposedSystemsForAnyGamma) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> normal;
+  const int n = 13;
+  const Matrix acl = stiffClosedLoop(n, rng);
+  LyapunovNewtonSolver solver;
+  ASSERT_TRUE(solver.factor(acl));
+  Matrix c(n, n);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) c(i, j) = normal(rng);
+  c = (c + c.transpose()).eval();
+  Vector b(n);
+  for (int i = 0; i < n; ++i) b[i] = normal(rng);
+  // Backward steps (gamma < 0) as a Riccati pass takes, forward ones, long and short.
+  for (const double gamma : {-0.3, -1e-3, 1e-5, 2e-4}) {
+    Matrix x = c;
+    ASSERT_TRUE(solver.solveLyapunov(gamma, x)) << gamma;
+    Matrix xg = gamma * acl;
+    xg.diagonal().array() += 0.5;
+    const Matrix residual = xg.transpose() * x + x * xg - c;
+    EXPECT_LT(residual.cwiseAbs().maxCoeff(), 1e-10 * c.cwiseAbs().maxCoeff()) << gamma;
+    EXPECT_LT((x - x.transpose()).cwiseAbs().maxCoeff(), 1e-12 * x.cwiseAbs().maxCoeff());
+    Vector y = b;
+    ASSERT_TRUE(solver.solveShiftedTranspose(gamma, y)) << gamma;
+    const Vector shifted = y + gamma * (acl.transpose() * y) - b;
+    EXPECT_LT(shifted.cwiseAbs().maxCoeff(), 1e-10 * b.cwiseAbs().maxCoeff()) << gamma;
+  }
+}
+
+/// The Lyapunov differential equation P' = -(Acl' P + P Acl + Q), P(T) = 0 (a Riccati
+/// equation's linear part), backward in packed form, with a stiff constant Acl: with
+/// `structured`, its Newton systems are solved by Bartels-Stewart.
+class StiffLyapunov : public OdeSystem {
+ public:
+  StiffLyapunov(Matrix acl, bool structured) : acl_(std::move(acl)), structured_(structured) {
+    const int n = static_cast<int>(acl_.rows());
+    q_ = Matrix::Identity(n, n);
+    p_.resize(n, n);
+  }
+  int dimension() const override { return static_cast<int>(acl_.rows() * (acl_.rows() + 1) / 2); }
+  bool rhs(double, const Vector& y, Vector& ydot) override {
+    unpackSymmetric(y, p_);
+    ydot.resize(y.size());
+    packSymmetric(-(acl_.transpose() * p_ + p_ * acl_ + q_), ydot);
+    return true;
+  }
+  bool hasNewtonSolver() const override { return structured_; }
+  bool setupNewton(double, const Vector&) override {
+    ++setups;
+    return solver_.factor(acl_);
+  }
+  bool solveNewton(double gamma, Vector& b) override {
+    unpackSymmetric(b, p_);
+    if (!solver_.solveLyapunov(gamma, p_)) return false;
+    packSymmetric(p_, b);
+    return true;
+  }
+  int setups = 0;
+
+ private:
+  Matrix acl_, q_, p_;
+  bool structured_;
+  LyapunovNewtonSolver solver_;
+};
+
+TEST(Cvodes, AStructuredNewtonSolverGivesBdfsSolutionInItsStepsWhereAdamsIsLimitedByStability) {
+  std::mt19937 rng(3);
+  const int n = 6;  // 21 packed unknowns: the dense LU is the reference
+  const Matrix acl = stiffClosedLoop(n, rng);
+  CvodesIntegrator integrator;
+  IntegratorSettings s{1e-8, 1e-10, 0.05, 200000, 1e12};
+  const Vector zero = Vector::Zero(n * (n + 1) / 2);
+  StiffLyapunov dense(acl, false), structured(acl, true), adams(acl, false);
+  const IntegrationOutcome by_lu = integrator.integrate(dense, 2.0, 0.0, zero, {}, s);
+  IntegratorSettings with_structure = s;
+  with_structure.structured_newton = true;
+  const IntegrationOutcome by_structure = integrator.integrate(structured, 2.0, 0.0, zero, {}, with_structure);
+  IntegratorSettings nonstiff = s;
+  nonstiff.stiff = false;
+  const IntegrationOutcome by_adams = integrator.integrate(adams, 2.0, 0.0, zero, {}, nonstiff);
+  ASSERT_TRUE(by_lu.ok()) << by_lu.message;
+  ASSERT_TRUE(by_structure.ok()) << by_structure.message;
+  ASSERT_TRUE(by_adams.ok()) << by_adams.message;
+  EXPECT_GT(structured.setups, 0);  // the structured solver was the one used
+  // The same solution (to the tolerances), in about the steps of the dense BDF.
+  const double scale = by_lu.final_state.cwiseAbs().maxCoeff();
+  EXPECT_LT((by_structure.final_state - by_lu.final_state).cwiseAbs().maxCoeff(), 1e-5 * scale);
+  EXPECT_LT((by_adams.final_state - by_lu.final_state).cwiseAbs().maxCoeff(), 1e-5 * scale);
+  EXPECT_LT(by_structure.steps, 2 * by_lu.steps);
+  EXPECT_LT(5 * by_structure.steps, by_adams.steps);  // Adams: steps of ~1/|l_max|
+}
 
 TEST(ExplicitRungeKutta, FollowsALawThatChangesAtTheGridInFewerStepsThanBdf) {
   const std::vector<double> g = grid(0, 3, 0.01);

@@ -236,6 +236,9 @@ SolverOptions tightOptions(SolverOptions options) {
   options.state_integration.report_every_step = true;
   options.riccati_integration.relative_tolerance = 1e-9;
   options.riccati_integration.absolute_tolerance = 1e-11;
+  options.direction_integration.relative_tolerance = 1e-9;
+  options.direction_integration.absolute_tolerance = 1e-11;
+  options.direction_integration.report_every_step = true;
   options.output_integration.report_every_step = true;
   return options;
 }
@@ -740,6 +743,8 @@ TEST(Newton, TheNewtonGainKeptAtItsOwnIterateGivesTheNewtonDirection) {
   ASSERT_EQ(near.iterations, 10) << near.message;
   options.riccati_integration.relative_tolerance = 1e-9;
   options.riccati_integration.absolute_tolerance = 1e-11;
+  options.direction_integration.relative_tolerance = 1e-9;
+  options.direction_integration.absolute_tolerance = 1e-11;
   CvodesIntegrator integrator;
   LocalModel local(w.problem, near.trajectory, 1, options.linearization_spacing);
   CubicSpline gains;
@@ -755,6 +760,44 @@ TEST(Newton, TheNewtonGainKeptAtItsOwnIterateGivesTheNewtonDirection) {
   EXPECT_NEAR(kept.descent, newton.descent, 1e-6 * std::abs(newton.descent));
   EXPECT_LT(dz, 1e-4);
   EXPECT_LT(dv, 3e-3);
+}
+
+TEST(Newton, AnImplicitRiccatiWithStructuredNewtonSystemsGivesTheDenseOnesDirectionAndGain) {
+  // newton_riccati_structured: the Newton Riccati by BDF whose Newton systems are solved
+  // by Bartels-Stewart (RiccatiNewtonSystems) instead of a dense LU of the packed
+  // Jacobian; likewise the regulator with regulator_integration.structured_newton. The
+  // same LQ solutions to the integrations' accuracy (tight here).
+  WavingMorph w;
+  SolverOptions options = tightOptions(w.config.options);
+  options.threads = 1;
+  options.max_iterations = 10;
+  const SolverResult near = ProntoSolver(w.problem, options).solve(w.initial);
+  ASSERT_EQ(near.iterations, 10) << near.message;
+  CvodesIntegrator integrator;
+  LocalModel local(w.problem, near.trajectory, 1, options.linearization_spacing);
+  const DescentDirection dense = newtonDirection(local, options, integrator);
+  SolverOptions structured = options;
+  structured.newton_riccati_structured = true;
+  structured.regulator_integration.structured_newton = true;
+  const DescentDirection by_structure = newtonDirection(local, structured, integrator);
+  std::printf("Dh.zeta: dense LU %.9e, structured %.9e\n", dense.descent, by_structure.descent);
+  ASSERT_LT(dense.descent, 0.0);
+  EXPECT_NEAR(by_structure.descent, dense.descent, 1e-6 * std::abs(dense.descent));
+  // (z through the regulator too, whose costate weights the Newton terms: measured 1.3e-5.)
+  EXPECT_LT(maxDifference(by_structure.z, dense.z, w.problem.grid), 1e-4 * maxNorm(dense.z, w.problem.grid));
+  FeedbackGain gain_dense, gain_structured;
+  ASSERT_TRUE(solveRegulator(local, options, integrator, gain_dense, nullptr).ok);
+  ASSERT_TRUE(solveRegulator(local, structured, integrator, gain_structured, nullptr).ok);
+  Matrix k_dense, k_structured;
+  double largest = 0.0, difference = 0.0;
+  for (double t : w.problem.grid) {
+    gain_dense.evaluate(t, k_dense);
+    gain_structured.evaluate(t, k_structured);
+    largest = std::max(largest, k_dense.cwiseAbs().maxCoeff());
+    difference = std::max(difference, (k_structured - k_dense).cwiseAbs().maxCoeff());
+  }
+  // The regulator's loose tolerances (1e-4): gains to about that.
+  EXPECT_LT(difference, 1e-2 * largest) << difference << " of " << largest;
 }
 
 TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeasures) {
@@ -1029,7 +1072,8 @@ TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   // and directions stored only at the grid stall short of convergence (their Hermite
   // interpolation is not the solution the trials integrate); with the step ends kept
   // where the grid misses (IntegratorSettings::record_refinement, the default) Newton
-  // converges.
+  // converges. It is the direction's record that matters: with only the iterates at the
+  // grid it converges too.
   auto ramp = [](double t, double a, double b) {
     const double s = std::clamp((t - a) / (b - a), 0.0, 1.0);
     return s * s * s * (10 - 15 * s + 6 * s * s);
@@ -1049,18 +1093,26 @@ TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   MorphConfig config = loadMorphConfig("paper_arm");
   config.source_smoothing_hz = 5.0;
   const MorphProblem problem = buildMorphProblem(config, motion);
-  auto solve = [&](double refinement) {
+  auto solve = [&](double refinement, double direction_refinement) {
     SolverOptions options = config.options;
     options.state_integration.record_refinement = refinement;
+    options.direction_integration.record_refinement = direction_refinement;
     return ProntoSolver(problem, options).solve(
         constantTrajectory(problem.start_time, problem.end_time, problem.initial_state, Vector::Zero(2)));
   };
   ASSERT_GT(SolverOptions().state_integration.record_refinement, 0.0) << "refinement is the default";
-  const SolverResult refined = solve(SolverOptions().state_integration.record_refinement);
+  ASSERT_GT(SolverOptions().direction_integration.record_refinement, 0.0) << "for the direction too";
+  const double by_default = SolverOptions().state_integration.record_refinement;
+  const SolverResult refined = solve(by_default, by_default);
   EXPECT_TRUE(refined.converged()) << refined.message;
   EXPECT_LE(refined.iterations, 20);
-  const SolverResult grid_only = solve(0.0);
+  const SolverResult grid_only = solve(0.0, 0.0);
   EXPECT_FALSE(grid_only.converged()) << "the grid-only records no longer stall here: is this test still needed?";
+  const SolverResult iterates_on_grid = solve(0.0, by_default);
+  EXPECT_TRUE(iterates_on_grid.converged()) << iterates_on_grid.message;
+  EXPECT_LE(iterates_on_grid.iterations, 20);
+  std::printf("iterations: refined %d, grid only %d (%s), iterates on the grid %d\n", refined.iterations,
+              grid_only.iterations, toString(grid_only.status), iterates_on_grid.iterations);
   // (Where it stalls depends on the path: 5 % above the optimum when the descent pass
   // kept (P, r), 6e-6 of it with the gains' spline; refined: 14 iterations, converged.)
 }

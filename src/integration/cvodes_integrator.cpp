@@ -226,17 +226,34 @@ void errCallback(int, const char*, const char*, char* msg, void* user) {
   static_cast<Impl*>(user)->solver_error = msg;
 }
 
+/// An empty SUNDIALS linear solver that owns `content` (deleted with it).
+template <class Content>
+SUNLinearSolver linearSolverOwning(SUNContext context, Content* content) {
+  SUNLinearSolver s = SUNLinSolNewEmpty(context);
+  if (!s) {
+    delete content;
+    return nullptr;
+  }
+  s->content = content;
+  s->ops->initialize = [](SUNLinearSolver) { return 0; };
+  s->ops->free = [](SUNLinearSolver self) {
+    delete static_cast<Content*>(self->content);
+    self->content = nullptr;
+    SUNLinSolFreeEmpty(self);
+    return 0;
+  };
+  return s;
+}
+
 /// A dense direct linear solver for CVODES' Newton matrices (partial-pivoting LU in
 /// vectorized loops); the matrix stays a SUNDIALS dense matrix.
 struct DenseDirectSolver {
   SmallLu lu;
   static DenseDirectSolver& of(SUNLinearSolver s) { return *static_cast<DenseDirectSolver*>(s->content); }
   static SUNLinearSolver create(SUNContext context) {
-    SUNLinearSolver s = SUNLinSolNewEmpty(context);
+    SUNLinearSolver s = linearSolverOwning(context, new DenseDirectSolver);
     if (!s) return nullptr;
-    s->content = new DenseDirectSolver;
     s->ops->gettype = [](SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; };
-    s->ops->initialize = [](SUNLinearSolver) { return 0; };
     s->ops->setup = [](SUNLinearSolver self, SUNMatrix a) {
       const long n = SUNDenseMatrix_Rows(a);
       SmallLu& lu = of(self).lu;
@@ -251,13 +268,56 @@ struct DenseDirectSolver {
       of(self).lu.solveInPlace(view(x));
       return 0;
     };
-    s->ops->free = [](SUNLinearSolver self) {
-      delete &of(self);
-      self->content = nullptr;
-      SUNLinSolFreeEmpty(self);
-      return 0;
+    return s;
+  }
+};
+
+/// A matrix-embedded linear solver for CVODES' Newton systems: the system solves them
+/// with its own structure (OdeSystem::setupNewton, solveNewton). CVODES calls no setup
+/// for such a solver; its set-up is renewed here, as CVODES' own Jacobian reuse does,
+/// when it is 20 steps old or a Newton iteration failed to converge since.
+struct StructuredNewtonSolver {
+  void* mem = nullptr;
+  Impl* impl = nullptr;
+  long setup_step = -1, setup_failures = 0;
+  Vector b;
+  static StructuredNewtonSolver& of(SUNLinearSolver s) { return *static_cast<StructuredNewtonSolver*>(s->content); }
+  static SUNLinearSolver create(SUNContext context, void* mem, Impl* impl) {
+    auto* content = new StructuredNewtonSolver;
+    content->mem = mem;
+    content->impl = impl;
+    SUNLinearSolver s = linearSolverOwning(context, content);
+    if (!s) return nullptr;
+    s->ops->gettype = [](SUNLinearSolver) { return SUNLINEARSOLVER_MATRIX_EMBEDDED; };
+    s->ops->solve = [](SUNLinearSolver self, SUNMatrix, N_Vector x, N_Vector rhs, realtype) {
+      return of(self).solve(x, rhs);
     };
     return s;
+  }
+  int solve(N_Vector x, N_Vector rhs) {
+    realtype t = 0.0, gamma = 0.0, rl1 = 0.0;
+    N_Vector ypred = nullptr, yn = nullptr, fn = nullptr, zn1 = nullptr;
+    void* user = nullptr;
+    if (CVodeGetNonlinearSystemData(mem, &t, &ypred, &yn, &fn, &gamma, &rl1, &zn1, &user) != CV_SUCCESS)
+      return SUNLS_MEM_NULL;
+    long steps = 0, failures = 0;
+    CVodeGetNumSteps(mem, &steps);
+    CVodeGetNumNonlinSolvConvFails(mem, &failures);
+    try {
+      if (setup_step < 0 || steps >= setup_step + 20 || failures != setup_failures) {
+        impl->y = view(ypred);
+        if (!impl->system->setupNewton(t, impl->y)) return SUNLS_PACKAGE_FAIL_REC;
+        setup_step = steps;
+        setup_failures = failures;
+      }
+      b = view(rhs);
+      if (!impl->system->solveNewton(gamma, b)) return SUNLS_PACKAGE_FAIL_REC;
+    } catch (const std::exception& e) {
+      impl->last_error = e.what();
+      return SUNLS_PACKAGE_FAIL_UNREC;
+    }
+    view(x) = b;
+    return SUNLS_SUCCESS;
   }
 };
 
@@ -609,7 +669,11 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   CVodeSetMaxStep(run.mem, settings.max_step);
   const long max_steps = stepBudget(settings, t0, t1, grid.size());
   CVodeSetMaxNumSteps(run.mem, max_steps);
-  if (settings.stiff) {
+  if (settings.stiff && settings.structured_newton && system.hasNewtonSolver()) {
+    run.solver = StructuredNewtonSolver::create(impl.context, run.mem, &impl);
+    CVodeSetLinearSolver(run.mem, run.solver, nullptr);
+    if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
+  } else if (settings.stiff) {
     run.matrix = SUNDenseMatrix(n, n, impl.context);
     useFastOperations(run.matrix);  // and CVODES' saved copy is its clone
     run.solver = DenseDirectSolver::create(impl.context);

@@ -1,5 +1,7 @@
 #include "marionette_morph/pronto/lq_solvers.hpp"
 
+#include "marionette_morph/core/lyapunov.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -465,6 +467,38 @@ void riccatiJacobian(const Matrix& acl, const Vector* bv, Eigen::Ref<Matrix> jac
     }
 }
 
+/// BDF's Newton systems (I - gamma J) x = b of a Riccati pass whose state is packed P,
+/// optionally followed by an affine term r (IntegratorSettings::structured_newton): with
+/// riccatiJacobian's blocks, J(E, e) = (-(Acl' E + E Acl), E bv - Acl' e), the P part
+/// is the Lyapunov equation Xg' X + X Xg = B (Xg = I/2 + gamma Acl) and the r part
+/// (I + gamma Acl') x_r = b_r + gamma X bv: O(n^3) from one Schur decomposition of Acl.
+class RiccatiNewtonSystems {
+ public:
+  bool setup(const Matrix& acl, const Vector* bv) {
+    has_affine_ = bv != nullptr;
+    if (bv) bv_ = *bv;
+    return solver_.factor(acl);
+  }
+  bool solve(double gamma, Vector& b) {
+    const int n = solver_.size(), np = packedSize(n);
+    unpackSymmetric(b.head(np), x_);
+    if (!solver_.solveLyapunov(gamma, x_)) return false;
+    packSymmetric(x_, b.head(np));
+    if (!has_affine_) return true;
+    r_ = b.tail(n);
+    r_.noalias() += gamma * (x_ * bv_);
+    if (!solver_.solveShiftedTranspose(gamma, r_)) return false;
+    b.tail(n) = r_;
+    return true;
+  }
+
+ private:
+  LyapunovNewtonSolver solver_;
+  bool has_affine_ = false;
+  Vector bv_, r_;
+  Matrix x_;
+};
+
 /// Buffers of packedRiccatiRate's blocked path (kept by its caller: no allocation per
 /// right-hand side once sized).
 struct RiccatiRateWorkspace {
@@ -527,6 +561,15 @@ class RegulatorRiccati : public OdeSystem {
     riccatiJacobian(local_.A() - local_.B() * rbp_, nullptr, jac);
     return true;
   }
+  bool hasNewtonSolver() const override { return true; }
+  bool setupNewton(double t, const Vector& y) override {
+    local_.at(t);
+    unpackSymmetric(y, p_);
+    local_.multiplyBTranspose(p_, bp_);
+    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    return newton_.setup(local_.A() - local_.B() * rbp_, nullptr);
+  }
+  bool solveNewton(double gamma, Vector& b) override { return newton_.solve(gamma, b); }
   void onStep(double t, const Vector& y, bool) override {
     if (t > local_.problem().end_time) return;  // gains at the step ends (and at T)
     local_.at(t);
@@ -543,6 +586,7 @@ class RegulatorRiccati : public OdeSystem {
   Matrix q_, p_, ap_, bp_, rbp_;
   Vector r_inv_;
   RiccatiRateWorkspace rate_workspace_;
+  RiccatiNewtonSystems newton_;
 };
 
 // -q' = (A - B K)' q + a - K' b
@@ -798,6 +842,15 @@ class DescentRiccati : public OdeSystem {
     jac.bottomRightCorner(n_, n_) = -acl.transpose();
     return true;
   }
+  bool hasNewtonSolver() const override { return true; }
+  bool setupNewton(double t, const Vector& y) override {
+    w_.at(t);
+    w_.gains(y, ko_, vo_);
+    const LocalModel& l = w_.local();
+    const Vector bv = l.B() * vo_;
+    return newton_.setup(l.A() - l.B() * ko_, &bv);
+  }
+  bool solveNewton(double gamma, Vector& b) override { return newton_.solve(gamma, b); }
 
  private:
   DescentWeights& w_;
@@ -807,6 +860,7 @@ class DescentRiccati : public OdeSystem {
   const std::vector<double>* segment_tops_ = nullptr;
   double previous_t_ = 0.0;
   Vector previous_y_;
+  RiccatiNewtonSystems newton_;
 };
 
 // -r' = (A - B Ko)' r + a - Ko' b with Ko given (an earlier Newton Riccati's gain), and
@@ -981,12 +1035,8 @@ LqOutcome solveDirection(LocalModel& local, const CubicSpline& gains, const Solv
                          const Vector& r_end, const LqOutcome& backward) {
   const MorphProblem& pb = local.problem();
   DescentState state(local, gains);
-  IntegratorSettings settings = options.riccati_integration;
-  settings.blow_up_bound = options.state_integration.blow_up_bound;
-  settings.report_every_step = options.state_integration.report_every_step;
-  settings.record_refinement = options.state_integration.record_refinement;
   const IntegrationOutcome run = integrator.integrate(state, pb.start_time, pb.end_time, Vector::Zero(pb.model->numState()),
-                                                      pb.grid, settings, &direction.z, cancel);
+                                                      pb.grid, options.direction_integration, &direction.z, cancel);
   LqOutcome out = outcomeOf(run, "descent direction");
   out.riccati_steps = backward.riccati_steps;
   if (!out.ok) return out;
@@ -1015,6 +1065,10 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
   y_end.tail(n) = r_end;
   IntegratorSettings settings = options.riccati_integration;
   settings.blow_up_bound = options.riccati_bound;
+  if (newton && options.newton_riccati_structured) {
+    settings.stiff = true;
+    settings.structured_newton = true;
+  }
   if (max_riccati_steps > 0) {
     settings.max_steps = max_riccati_steps;
     settings.prorated_budget_floor = options.newton_riccati_budget_floor;

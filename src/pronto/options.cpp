@@ -43,6 +43,7 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"prorated_budget_floor", setter(s.prorated_budget_floor)},
             {"blow_up_bound", setter(s.blow_up_bound)},
             {"stiff", setter(s.stiff)},
+            {"structured_newton", setter(s.structured_newton)},
             {"explicit_runge_kutta", setter(s.explicit_runge_kutta)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},
             {"report_every_step", setter(s.report_every_step)},
@@ -85,6 +86,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"riccati_bound", setter(o.riccati_bound)},
             {"newton_riccati_step_factor", setter(o.newton_riccati_step_factor)},
             {"newton_riccati_budget_floor", setter(o.newton_riccati_budget_floor)},
+            {"newton_riccati_structured", setter(o.newton_riccati_structured)},
             {"newton_table_spacing", setter(o.newton_table_spacing)},
             {"linearization_spacing", setter(o.linearization_spacing)},
             {"far_linearization_spacing", setter(o.far_linearization_spacing)},
@@ -95,6 +97,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
             {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }},
             {"regulator_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.regulator_integration, w); }},
+            {"direction_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.direction_integration, w); }},
             {"output_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.output_integration, w); }}},
            where);
   if (o.steepest_metric != "cost" && o.steepest_metric != "identity")

@@ -94,12 +94,15 @@ class SolveRun {
     far_options_.riccati_integration.relative_tolerance *= options_.far_riccati_tolerance_scale;
     far_options_.riccati_integration.max_step =
         std::max(options_.riccati_integration.max_step, options_.far_linearization_spacing);
+    far_options_.direction_integration.relative_tolerance *= options_.far_riccati_tolerance_scale;
+    far_options_.direction_integration.max_step =
+        std::max(options_.direction_integration.max_step, options_.far_linearization_spacing);
     iterate_tolerance_ = options_.state_integration.relative_tolerance;
     cost_floor_ = costResolution(options_.state_integration.absolute_tolerance);
     // A step moves the state by the descent direction, integrated at the LQ solves'
     // absolute tolerance: below the cost of a state error of that size no progress is resolved.
     resolved_tolerance_ =
-        std::max(options_.state_integration.absolute_tolerance, options_.riccati_integration.absolute_tolerance);
+        std::max(options_.state_integration.absolute_tolerance, options_.direction_integration.absolute_tolerance);
     resolved_floor_ = costResolution(resolved_tolerance_);
   }
 

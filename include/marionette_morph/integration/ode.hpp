@@ -25,6 +25,16 @@ class OdeSystem {
   virtual bool jacobian(double /*t*/, const Vector& /*y*/, Eigen::Ref<Matrix> /*jac*/) { return false; }
   virtual int quadratureDimension() const { return 0; }
   virtual bool quadrature(double /*t*/, const Vector& /*y*/, Vector& /*integrand*/) { return false; }
+  /// A Newton solver of its own (IntegratorSettings::structured_newton): BDF's Newton
+  /// systems (I - gamma J) x = b solved by the system with its Jacobian's structure
+  /// (a Riccati equation: Bartels-Stewart on its Lyapunov operator) instead of a dense
+  /// LU of J. The integrator calls setupNewton at the predicted (t, y) when the last
+  /// setup is stale (20 steps old, or a Newton iteration failed to converge since), and
+  /// solveNewton with the current gamma.
+  virtual bool hasNewtonSolver() const { return false; }
+  virtual bool setupNewton(double /*t*/, const Vector& /*y*/) { return false; }
+  /// b -> (I - gamma J)^-1 b with the Jacobian of the last setupNewton; false if singular.
+  virtual bool solveNewton(double /*gamma*/, Vector& /*b*/) { return false; }
   virtual bool hasProjection() const { return false; }
   /// Moves y onto the manifold in place; false if it cannot.
   virtual bool project(double /*t*/, Vector& /*y*/) { return true; }
@@ -81,6 +91,9 @@ struct IntegratorSettings {
   /// error test). The record then carries the solution to about that accuracy where the
   /// grid alone cannot (fast features); smooth stretches stay at the grid. 0: off.
   double record_refinement = 0.0;
+  /// With `stiff`: the Newton systems are solved by the system's own solver where it has
+  /// one (OdeSystem::hasNewtonSolver), a dense LU otherwise.
+  bool structured_newton = false;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };

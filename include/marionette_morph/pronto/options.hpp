@@ -141,6 +141,11 @@ struct SolverOptions {
   /// steepest-descent Riccati: one that stiffens on its way to a conjugate point fails
   /// early and cheaply.
   double newton_riccati_step_factor = 3.0;
+  /// Newton descent Riccati passes integrate with BDF and the Riccati's structured
+  /// Newton solver (IntegratorSettings::structured_newton) at riccati_integration's
+  /// tolerances, whatever its method: the Newton model's closed loop (cheap inputs
+  /// against large costates: high gains) can be stiff where the steepest one is not.
+  bool newton_riccati_structured = false;
   /// ... spent in proportion to the horizon covered, this fraction of it from the start
   /// (1: all of it from the start).
   double newton_riccati_budget_floor = 0.2;
@@ -176,6 +181,20 @@ struct SolverOptions {
   double trial_tolerance_factor = 1e-3;
   double loosest_trial_tolerance = 1e-4;
   IntegratorSettings riccati_integration{1e-6, 1e-6, 0.01, 20000, 1e12};
+  /// The descent direction's forward pass zeta = (z, v), z' = A z + B v, v = -Ko z - vo,
+  /// with Dh . zeta as its quadrature. The line search adds the recorded zeta to the
+  /// iterate, so Dh . zeta is the slope of the searched curve only to the accuracy of
+  /// this pass and of its record (cubic Hermite between the knots kept): near the optimum
+  /// the slope is a small sum of large parts. The defaults are the Riccati's tolerances
+  /// with the grid and the refinement of the state record (record_refinement 3). A
+  /// grid-only record of a busy direction (the puppet on motion capture, 10 ms knots)
+  /// kept about half of its effect on the cost (the slope of the searched curve 0.5
+  /// of Dh . zeta at a 2 s window's optimum; 0.95 to 0.98 with every step end kept).
+  IntegratorSettings direction_integration = [] {
+    IntegratorSettings s{1e-6, 1e-6, 0.01, 20000, 1e4, true, false, false};
+    s.record_refinement = 3.0;
+    return s;
+  }();
   /// The regulator Riccati: only a stabilizing, smooth gain is needed (the projection
   /// operator is defined by the gain it is given, and the Newton terms use that same
   /// gain), not an accurate one: loose and long steps. Like riccati_integration, set
