@@ -26,6 +26,17 @@ if(MARIONETTE_MORPH_NATIVE_ARCH)
   endif()
 endif()
 
+# Sanitizers (scripts/test --sanitize address,undefined | thread): every target of the
+# package instrumented, with frame pointers and debug lines for the reports. SUNDIALS
+# (C, built by scripts/sundials) and the system's libraries are not instrumented.
+# Line tables only (-g1): the reports' files and lines, without full debug information.
+set(MARIONETTE_MORPH_SANITIZE "" CACHE STRING "Comma-separated -fsanitize= list (e.g. address,undefined or thread); empty: none")
+if(MARIONETTE_MORPH_SANITIZE)
+  add_compile_options(-fsanitize=${MARIONETTE_MORPH_SANITIZE} -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=${MARIONETTE_MORPH_SANITIZE})
+  message(STATUS "marionette_morph: built with -fsanitize=${MARIONETTE_MORPH_SANITIZE}")
+endif()
+
 set(ROS_COMPONENTS roscpp actionlib actionlib_msgs std_msgs std_srvs geometry_msgs sensor_msgs
   trajectory_msgs visualization_msgs tf2_ros rosbag)
 find_package(catkin REQUIRED COMPONENTS message_generation ${ROS_COMPONENTS})

@@ -66,8 +66,15 @@ TEST(Puppet, ConjugateDirectionsAreWhatTheirDescentDerivativeSays) {
   FeedbackGain regulator;
   ASSERT_TRUE(solveRegulator(local, options, integrator, regulator, nullptr).ok);
   DescentDirection d;
-  ASSERT_TRUE(solveDescent(local, false, options, integrator, d, nullptr).ok);
+  // The direction's pass tight: at the puppet's own 1e-4 its quadrature and the record's
+  // differ by that pass's integration error (1.9e-3 of Dh.zeta in a build whose rounding
+  // differs), which is not what is checked here.
+  SolverOptions direction_options = options;
+  direction_options.direction_integration.relative_tolerance = 1e-8;
+  direction_options.direction_integration.absolute_tolerance = 1e-10;
+  ASSERT_TRUE(solveDescent(local, false, direction_options, integrator, d, nullptr).ok);
   ASSERT_LT(d.descent, 0.0);
+  std::printf("steepest Dh.zeta %.9e, the record's quadrature %.9e\n", d.descent, descentDerivative(local, d.z, d.v));
   EXPECT_NEAR(descentDerivative(local, d.z, d.v), d.descent, 1e-3 * std::abs(d.descent));
   const Curve base{&r.trajectory.x, &r.trajectory.u};
   SolverOptions tight = options;
