@@ -172,14 +172,34 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
   for (const auto& p : result->strings.points) ASSERT_GT(p.strings[0].tension, 0.0);
 
   // The latched topics carry this result.
+  // (The callbacks run on the spinner's thread: the pointers are shared under a mutex.)
   ros::NodeHandle nh;
+  std::mutex latched_mutex;
+  trajectory_msgs::JointTrajectoryConstPtr latched_in;
+  StringTrajectoryConstPtr latched_strings_in;
+  auto s1 = nh.subscribe<trajectory_msgs::JointTrajectory>(
+      "/morph_server/admissible_trajectory", 1, [&](const trajectory_msgs::JointTrajectoryConstPtr& m) {
+        std::lock_guard<std::mutex> lock(latched_mutex);
+        latched_in = m;
+      });
+  auto s2 = nh.subscribe<StringTrajectory>("/morph_server/string_setpoints", 1, [&](const StringTrajectoryConstPtr& m) {
+    std::lock_guard<std::mutex> lock(latched_mutex);
+    latched_strings_in = m;
+  });
+  ASSERT_TRUE(waitFor(
+      [&] {
+        std::lock_guard<std::mutex> lock(latched_mutex);
+        return latched_in && latched_strings_in;
+      },
+      10.0))
+      << "the latched topics did not arrive";
   trajectory_msgs::JointTrajectoryConstPtr latched;
   StringTrajectoryConstPtr latched_strings;
-  auto s1 = nh.subscribe<trajectory_msgs::JointTrajectory>("/morph_server/admissible_trajectory", 1,
-                                                           [&](const trajectory_msgs::JointTrajectoryConstPtr& m) { latched = m; });
-  auto s2 = nh.subscribe<StringTrajectory>("/morph_server/string_setpoints", 1,
-                                           [&](const StringTrajectoryConstPtr& m) { latched_strings = m; });
-  ASSERT_TRUE(waitFor([&] { return latched && latched_strings; }, 10.0)) << "the latched topics did not arrive";
+  {
+    std::lock_guard<std::mutex> lock(latched_mutex);
+    latched = latched_in;
+    latched_strings = latched_strings_in;
+  }
   EXPECT_EQ(latched->header.stamp, result->trajectory.header.stamp);
   EXPECT_EQ(latched_strings->header.stamp, result->trajectory.header.stamp);
   EXPECT_EQ(latched->points.size(), 1001u);
