@@ -762,15 +762,22 @@ TEST(Newton, TheNewtonGainKeptAtItsOwnIterateGivesTheNewtonDirection) {
   EXPECT_LT(dv, 3e-3);
 }
 
+/// Tight options, one thread, 10 iterations: the waving morph's iterate in its Newton
+/// phase (for checks of Newton directions about it).
+SolverOptions nearOptimumOptions(const WavingMorph& w) {
+  SolverOptions options = tightOptions(w.config.options);
+  options.threads = 1;
+  options.max_iterations = 10;
+  return options;
+}
+
 TEST(Newton, AnImplicitRiccatiWithStructuredNewtonSystemsGivesTheDenseOnesDirectionAndGain) {
   // newton_riccati_structured: the Newton Riccati by BDF whose Newton systems are solved
   // by Bartels-Stewart (RiccatiNewtonSystems) instead of a dense LU of the packed
   // Jacobian; likewise the regulator with regulator_integration.structured_newton. The
   // same LQ solutions to the integrations' accuracy (tight here).
   WavingMorph w;
-  SolverOptions options = tightOptions(w.config.options);
-  options.threads = 1;
-  options.max_iterations = 10;
+  const SolverOptions options = nearOptimumOptions(w);
   const SolverResult near = ProntoSolver(w.problem, options).solve(w.initial);
   ASSERT_EQ(near.iterations, 10) << near.message;
   CvodesIntegrator integrator;
@@ -805,9 +812,7 @@ TEST(Newton, ANewtonGainKeptForTheNextIterateGivesADescentDirectionItsDhZetaMeas
   // direction whose Dh.zeta is the projected cost's derivative along it (finite
   // difference, tight tolerances), close to the fresh Newton direction's there.
   WavingMorph w;
-  SolverOptions options = tightOptions(w.config.options);
-  options.threads = 1;
-  options.max_iterations = 10;
+  const SolverOptions options = nearOptimumOptions(w);
   const SolverResult near = ProntoSolver(w.problem, options).solve(w.initial);
   ASSERT_EQ(near.iterations, 10) << near.message;
   CvodesIntegrator integrator;

@@ -554,33 +554,31 @@ class RegulatorRiccati : public OdeSystem {
   }
   bool hasJacobian() const override { return true; }
   bool jacobian(double t, const Vector& y, Eigen::Ref<Matrix> jac) override {
-    local_.at(t);
-    unpackSymmetric(y, p_);
-    local_.multiplyBTranspose(p_, bp_);
-    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    gainAt(t, y);
     riccatiJacobian(local_.A() - local_.B() * rbp_, nullptr, jac);
     return true;
   }
   bool hasNewtonSolver() const override { return true; }
   bool setupNewton(double t, const Vector& y) override {
-    local_.at(t);
-    unpackSymmetric(y, p_);
-    local_.multiplyBTranspose(p_, bp_);
-    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    gainAt(t, y);
     return newton_.setup(local_.A() - local_.B() * rbp_, nullptr);
   }
   bool solveNewton(double gamma, Vector& b) override { return newton_.solve(gamma, b); }
   void onStep(double t, const Vector& y, bool) override {
     if (t > local_.problem().end_time) return;  // gains at the step ends (and at T)
-    local_.at(t);
-    unpackSymmetric(y, p_);
-    local_.multiplyBTranspose(p_, bp_);
-    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+    gainAt(t, y);
     gains_.add(t, Eigen::Map<const Vector>(rbp_.data(), rbp_.size()));
   }
   SplineBuilder gains_;
 
  private:
+  /// The gain Kr = Rr^-1 B' Pr at (t, packed Pr) into rbp_ (local's linearization at t).
+  void gainAt(double t, const Vector& y) {
+    local_.at(t);
+    unpackSymmetric(y, p_);
+    local_.multiplyBTranspose(p_, bp_);
+    rbp_.noalias() = r_inv_.asDiagonal() * bp_;
+  }
   LocalModel& local_;
   int n_;
   Matrix q_, p_, ap_, bp_, rbp_;
