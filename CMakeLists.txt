@@ -84,6 +84,7 @@ add_library(marionette_morph_core STATIC
   src/mapping/smoothing.cpp
   src/mapping/euler_angles.cpp
   src/io/csv.cpp
+  src/io/input_limits.cpp
   src/io/bvh.cpp
   src/io/bvh_map.cpp
   src/io/model_file.cpp
@@ -176,6 +177,11 @@ if(CATKIN_ENABLE_TESTING)
   endfunction()
   marionette_rostest(test_morph_action test/morph_action.test test/ros/test_morph_action.cpp
     NEEDS morph_server marionette_controller)
+  marionette_rostest(test_goal_policy test/goal_policy.test test/ros/test_goal_policy.cpp NEEDS morph_server)
+  marionette_rostest(test_soak test/soak.test test/ros/test_soak.cpp NEEDS morph_server)
+  # The soak program (by hand: rosrun marionette_morph soak_morph_server --goals 500).
+  add_executable(soak_morph_server test/soak/soak_main.cpp)
+  target_link_libraries(soak_morph_server marionette_morph_ros)
   marionette_rostest(test_bag_playback test/bag_playback.test test/ros/test_bag_playback.cpp
     NEEDS morph_server marionette_controller)
   target_compile_definitions(test_bag_playback PRIVATE

@@ -21,18 +21,7 @@ namespace {
 
 /// The waving source repeated `times` times back to back (it starts and ends at rest).
 SourceMotion repeated(int times) {
-  const SourceMotion one = readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv");
-  SourceMotion m;
-  m.origin = one.origin + " x" + std::to_string(times);
-  m.joints = one.joints;
-  const int n = static_cast<int>(one.times.size());
-  m.positions.resize((n - 1) * times + 1, one.joints.size());
-  for (int r = 0; r < times; ++r)
-    for (int k = (r == 0 ? 0 : 1); k < n; ++k) {
-      m.positions.row(static_cast<int>(m.times.size())) = one.positions.row(k);
-      m.times.push_back(r * one.duration() + one.times[k]);
-    }
-  return m;
+  return repeatedMotion(readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv"), times);
 }
 
 /// The time (s) of a fixed reference computation on this thread, the same for every

@@ -7,15 +7,17 @@
 #include <string>
 
 #include "marionette_morph/core/types.hpp"
+#include "marionette_morph/io/input_limits.hpp"
 
 namespace marionette_morph {
 
-/// `what` names the file's role in the message ("the model file", ...).
+/// `what` names the file's role in the message ("the model file", ...). A file above
+/// kMaxModelFileBytes is refused unread.
 inline YAML::Node loadYamlFile(const std::string& path, const std::string& what) {
+  const std::string text =
+      readTextFile(path, what, kMaxModelFileBytes, "kMaxModelFileBytes: a model or configuration is a few kB");
   try {
-    return YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw MorphError(path + ": cannot read " + what);
+    return YAML::Load(text);
   } catch (const YAML::Exception& e) {
     throw MorphError(path + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
   }

@@ -125,6 +125,57 @@ TEST(Bvh, MalformedFilesNameLineAndToken) {
   }
 }
 
+TEST(Bvh, FilesBeyondTheLimitsAreRefusedNamingTheLimitBeforeAnyLargeAllocation) {
+  // An absurd frame count: refused at the count (nothing allocated for it).
+  std::string error = errorOf(replaced(kTwoJoints, "Frames: 2", "Frames: 2000000000"));
+  EXPECT_NE(error.find("test.bvh:"), std::string::npos) << error;
+  EXPECT_NE(error.find("beyond the limit of 1000000"), std::string::npos) << error;
+  EXPECT_NE(error.find("--max-samples"), std::string::npos) << error;
+  // A count within the limit that the file does not hold: the first missing frame.
+  error = errorOf(replaced(kTwoJoints, "Frames: 2", "Frames: 900000"));
+  EXPECT_NE(error.find("frame 2 of 900000 is missing"), std::string::npos) << error;
+  // A hierarchy nested beyond the limit is refused, not followed down the stack.
+  std::string deep = "HIERARCHY\nROOT j0\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n";
+  const int depth = 100000;
+  for (int k = 1; k < depth; ++k) deep += "JOINT j" + std::to_string(k) + "\n{\nOFFSET 0 0 1\n";
+  error = errorOf(deep);
+  EXPECT_NE(error.find("beyond the limit of 256 (InputLimits::max_depth)"), std::string::npos) << error;
+  // Tighter limits, as the tools' options set them.
+  InputLimits limits;
+  limits.max_channels = 8;
+  try {
+    parseBvh(kTwoJoints, "test.bvh", limits);
+    ADD_FAILURE() << "9 channels passed a limit of 8";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("more than 8 channels"), std::string::npos) << e.what();
+  }
+  limits = InputLimits();
+  limits.max_file_bytes = 1000;
+  try {
+    readBvh(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh", limits);
+    ADD_FAILURE() << "a file above the size limit was read";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("above the limit of 0.0 MB (--max-file-mb"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Bvh, AFileThatIsNotRegularIsReadOnlyUpToTheSizeLimit) {
+  try {
+    readTextFile("/dev/zero", "the BVH file", 1 << 20, "--max-file-mb");
+    ADD_FAILURE() << "/dev/zero was read";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: the BVH file is longer than the limit of 1.0 MB (--max-file-mb)"),
+              std::string::npos)
+        << e.what();
+  }
+  try {
+    readTextFile("/tmp", "the BVH file", 1 << 20, "--max-file-mb");
+    ADD_FAILURE() << "a directory was read";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("it is a directory"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Bvh, TheCmuRecordingIsRead) {
   const BvhMotion m = readBvh(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/mocap/cmu-01_01.bvh");
   EXPECT_EQ(m.numFrames(), 2752);

@@ -165,6 +165,34 @@ TEST(MorphJob, TheSmoothingHintIsGivenOnlyForStallsOnUnsmoothedSources) {
   EXPECT_EQ(unsmoothedSourceHint(config, result), "");
 }
 
+TEST(Cli, SourcesBeyondTheLimitsAreRefusedNamingTheOptionThatRaisesThem) {
+  TempDir dir;
+  const std::string waving = std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv";
+  struct Case {
+    std::string options, expected;
+  };
+  for (const Case& c : {Case{"--max-horizon 5", "beyond the limit of 5 s (--max-horizon"},
+                        Case{"--max-samples 100", "more than 100 samples, the limit (--max-samples"},
+                        Case{"--max-channels 2", "3 columns, beyond the limit of 2 (--max-channels"},
+                        Case{"--max-file-mb 0.01", "above the limit of 0.0 MB (--max-file-mb"},
+                        Case{"--max-samples 1.5", "--max-samples: '1.5' is not a whole number"},
+                        Case{"--max-horizon -1", "--max-horizon: '-1' is not a number > 0"}}) {
+    const CliRun run = morph("--model paper_arm --source " + waving + " " + c.options + " --quiet");
+    EXPECT_EQ(run.exit_code, 2) << c.options << ": " << run.output;
+    EXPECT_NE(run.output.find(c.expected), std::string::npos) << c.options << ": " << run.output;
+  }
+  // Raised, the same file is read (the 10 s motion within 20 s; one iteration).
+  const std::string options = dir.file("options.yaml", "max_iterations: 1\n");
+  const CliRun run = morph("--model paper_arm --source " + waving + " --max-horizon 20 --options " + options + " --quiet");
+  EXPECT_EQ(run.exit_code, 3) << run.output;  // the iteration limit: read and morphed
+}
+
+TEST(Cli, ModelNamesThatArePathsAreRefused) {
+  const CliRun run = morph("--model ../config/paper_arm --source x.csv --quiet");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("'../config/paper_arm' is not a model name"), std::string::npos) << run.output;
+}
+
 TEST(Cli, UnknownModelIsNamed) {
   const CliRun run = morph("--model paper_leg --source " + testing::packagePath("data/waving-arm.csv"));
   EXPECT_EQ(run.exit_code, 2);

@@ -901,6 +901,14 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
                           "far_linearization_spacing: 0.03, far_riccati_tolerance_scale: 3, "
                           "output_integration: {explicit_runge_kutta: false}, state_integration: {record_refinement: 10}}"),
                o, "test.yaml");
+  applyOptions(YAML::Load("{max_wall_time: 2.5, newton_riccati_structured: true, "
+                          "direction_integration: {stiff: true, relative_tolerance: 1e-5, record_refinement: 0}}"),
+               o, "test.yaml");
+  EXPECT_DOUBLE_EQ(o.max_wall_time, 2.5);
+  EXPECT_TRUE(o.newton_riccati_structured);
+  EXPECT_TRUE(o.direction_integration.stiff);
+  EXPECT_DOUBLE_EQ(o.direction_integration.relative_tolerance, 1e-5);
+  EXPECT_DOUBLE_EQ(o.direction_integration.record_refinement, 0.0);
   EXPECT_DOUBLE_EQ(o.state_integration.record_refinement, 10.0);
   EXPECT_EQ(o.initial_guess, "string_tracking");
   EXPECT_EQ(SolverOptions().initial_guess, "given");  // the benchmarks' rest start
@@ -917,7 +925,8 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
        {"{newton_start_descent: 0}", "{regulator_reuse_decrease: -1}", "{far_linearization_spacing: 0}",
         "{far_riccati_tolerance_scale: 0.5}", "{state_integration: {record_refinement: -1}}",
         "{kept_regulator_trials: 0}", "{newton_gain_reuse_ratio: -0.1}", "{newton_gain_reuse_within: -1}",
-        "{initial_guess: rest}", "{string_tracking_bandwidth: 0}"}) {
+        "{initial_guess: rest}", "{string_tracking_bandwidth: 0}", "{max_wall_time: -1}",
+        "{max_wall_time: .inf}"}) {
     try {
       SolverOptions fresh;
       applyOptions(YAML::Load(bad), fresh, "test.yaml");
@@ -1070,6 +1079,27 @@ TEST(Solver, CancelStopsTheSolveAndKeepsTheBestIterate) {
   EXPECT_LT(r.cost, r.history.back().cost);     // the step accepted before the cancel is kept
 }
 
+TEST(Solver, AWallTimeBudgetStopsTheSolveWithTheBestIterateSoFar) {
+  WavingMorph w;
+  const SolverResult full = ProntoSolver(w.problem, w.config.options).solve(w.initial);
+  ASSERT_TRUE(full.converged()) << full.message;
+  SolverOptions options = w.config.options;
+  options.max_wall_time = full.wall_time_s / 4;  // a quarter of what the morph takes
+  const SolverResult r = ProntoSolver(w.problem, options).solve(w.initial);
+  EXPECT_EQ(r.status, SolverStatus::kTimeLimit) << r.message;
+  EXPECT_NE(r.message.find("max_wall_time"), std::string::npos) << r.message;
+  EXPECT_GE(r.wall_time_s, options.max_wall_time);
+  EXPECT_LT(r.iterations, full.iterations);
+  if (!r.trajectory.x.empty()) {  // the first iterate was done: the best so far, admissible
+    EXPECT_LE(r.cost, r.history.front().cost);
+    EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
+    EXPECT_DOUBLE_EQ(r.cost, r.continuous_cost);  // not resampled: that would take more time
+  }
+  // A cancel stays a cancel with a budget set.
+  std::atomic<bool> cancel{true};
+  options.max_wall_time = 100.0;
+  EXPECT_EQ(ProntoSolver(w.problem, options).solve(w.initial, {}, &cancel).status, SolverStatus::kCancelled);
+}
 
 TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   // 4 s of the waving motion with +-0.017 rad of uniform noise at 120 Hz, smoothed at

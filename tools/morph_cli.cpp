@@ -23,7 +23,9 @@ const char* kUsage =
     "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n"
     "             [--start S] [--duration S]   (a window of the source; FILE.bvh: motion capture)\n"
     "             [--keep-leading-pose]   (BVH: keep a calibration pose the file starts with)\n"
-    "             [--initial-guess given|string_tracking]   (the first iterate; the options' by default)\n";
+    "             [--initial-guess given|string_tracking]   (the first iterate; the options' by default)\n"
+    "             [--max-horizon S] [--max-file-mb N] [--max-samples N] [--max-channels N]\n"
+    "                 (limits on the source: 600 s, 1024 MB, 1000000 samples, 4096 channels)\n";
 
 struct Arguments {
   std::map<std::string, std::string> values;
@@ -42,6 +44,7 @@ Arguments parse(int argc, char** argv) {
                                   "--start", "--duration", "--initial-guess"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
+    for (const char* k : kLimitOptions) ok |= arg == k;
     if (!ok) throw MorphError("unknown argument '" + arg + "'");
     if (i + 1 >= argc) throw MorphError("argument " + arg + " needs a value");
     a.values[arg.substr(2)] = argv[++i];
@@ -77,8 +80,10 @@ int main(int argc, char** argv) {
       if (*end != '\0' || !(v >= 0)) throw MorphError("--" + key + ": '" + text + "' is not a time >= 0 (s)");
       return v;
     };
-    const SourceRecording recording =
-        readSource(get(args, "source"), config_path, {seconds("start"), seconds("duration"), args.keep_leading_pose});
+    SourceReadOptions read_options{seconds("start"), seconds("duration"), args.keep_leading_pose};
+    for (const char* option : kLimitOptions)
+      if (const std::string value = get(args, option + 2); !value.empty()) applyLimitOption(read_options, option + 2, value);
+    const SourceRecording recording = readSource(get(args, "source"), config_path, read_options);
     if (!args.quiet)
       for (const std::string& note : recording.notes) std::fprintf(stderr, "morph: note: %s\n", note.c_str());
     const SourceMotion& motion = recording.motion;

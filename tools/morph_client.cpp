@@ -7,6 +7,7 @@
 //                [--keep-leading-pose]
 //                [--model paper_arm] [--map NAME]
 //                [--max-iterations N] [--tolerance X] [--initial-guess given|string_tracking]
+//                [--max-wall-time S]
 //                [--action /morph_server/morph]
 //                [--out result.csv] [--report report.json] [--bag result.bag]
 //                [--plot DIR] [--wait-performance] [--timeout S] [--quiet]
@@ -40,9 +41,15 @@ const char* kUsage =
     "                    [--keep-leading-pose]\n"
     "                    [--model NAME] [--map NAME]\n"
     "                    [--max-iterations N] [--tolerance X] [--initial-guess given|string_tracking]\n"
+    "                    [--max-wall-time S]   (the solve's time budget; 0: the server's)\n"
+    "                    [--max-horizon S] [--max-file-mb N] [--max-samples N] [--max-channels N]\n"
+    "                        (limits on a CSV or BVH source: 600 s, 1024 MB, 1000000 samples, 4096 channels)\n"
     "                    [--action NAME] [--out result.csv]\n"
     "                    [--report report.json] [--bag result.bag] [--plot DIR] [--wait-performance]\n"
     "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n";
+
+/// s without a connection to the server, a goal outstanding, before the client gives up.
+constexpr double kServerLostSeconds = 3.0;
 
 volatile std::sig_atomic_t interrupted = 0;
 void onSignal(int) { interrupted = 1; }
@@ -68,11 +75,12 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--wait-performance") { a.wait_performance = true; continue; }
     if (arg == "--keep-leading-pose") { a.keep_leading_pose = true; continue; }
     if (arg == "--help" || arg == "-h") { std::fputs(kUsage, stdout); std::exit(0); }
-    static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance", "--initial-guess",
+    static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance", "--initial-guess", "--max-wall-time",
                                   "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout",
                                   "--start", "--duration"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
+    for (const char* k : kLimitOptions) ok |= arg == k;
     if (!ok) throw MorphError("unknown argument '" + arg + "'\n" + kUsage);
     if (i + 1 >= argc) throw MorphError("argument " + arg + " needs a value");
     a.values[arg.substr(2)] = argv[++i];
@@ -202,13 +210,19 @@ int main(int argc, char** argv) {
     goal.map = args.get("map");
     if (!args.get("max-iterations").empty()) goal.max_iterations = static_cast<int>(number(args, "max-iterations"));
     if (!args.get("tolerance").empty()) goal.tolerance = number(args, "tolerance");
+    if (!args.get("max-wall-time").empty()) goal.max_wall_time = number(args, "max-wall-time");
     goal.initial_guess = args.get("initial-guess");
     const double start = args.get("start").empty() ? 0.0 : number(args, "start");
     const double duration = args.get("duration").empty() ? 0.0 : number(args, "duration");
     // CSV, or BVH motion capture through the model's bvh_map (config/<model>.yaml).
     SourceRecording recording;
     if (endsWith(source, ".bag")) recording.motion = readSourceBag(source, args.get("topic"));
-    else recording = readSource(source, defaultConfigPath(goal.model), {start, duration, args.keep_leading_pose});
+    else {
+      SourceReadOptions read_options{start, duration, args.keep_leading_pose};
+      for (const char* option : kLimitOptions)
+        if (const std::string value = args.get(option + 2); !value.empty()) applyLimitOption(read_options, option + 2, value);
+      recording = readSource(source, defaultConfigPath(goal.model), read_options);
+    }
     if (!args.quiet)
       for (const std::string& note : recording.notes) std::fprintf(stderr, "morph_client: note: %s\n", note.c_str());
     const SourceMotion& motion = recording.motion;
@@ -242,6 +256,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "morph_client: sending %zu samples (%.3f s) of %s to %s\n", motion.times.size(),
                    motion.duration(), source.c_str(), action.c_str());
     client.sendGoal(goal, {}, {}, [&](const MorphFeedback::ConstPtr& f) {
+      if (f->state == "queued") {  // waiting for the server's worker: not an iteration
+        if (!quiet) std::fprintf(stderr, "queued: place %d\n", f->queue_position);
+        return;
+      }
       std::lock_guard<std::mutex> lock(feedback_mutex);
       feedback.push_back(*f);
       if (!quiet)
@@ -250,7 +268,15 @@ int main(int argc, char** argv) {
     });
     const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);
     bool cancelled = false;
+    ros::WallTime connected = ros::WallTime::now();  // when the server was last seen connected
     while (!client.getState().isDone()) {
+      // A server that dies (or whose host drops off) leaves the goal active forever:
+      // reported once its connections have been gone for kServerLostSeconds.
+      if (client.isServerConnected()) connected = ros::WallTime::now();
+      else if ((ros::WallTime::now() - connected).toSec() > kServerLostSeconds)
+        throw std::runtime_error("the server at " + action + " went away while the goal was " +
+                                 client.getState().toString() + " (no connection for " +
+                                 std::to_string(static_cast<int>(kServerLostSeconds)) + " s)");
       if (interrupted && !cancelled) {
         std::fprintf(stderr, "morph_client: cancelling the goal\n");
         client.cancelGoal();

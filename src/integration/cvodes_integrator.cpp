@@ -569,7 +569,7 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
   const double eps = 1e-12 * std::max(1.0, std::abs(t1));
   double t = t0;
   while (true) {
-    if (cancel && cancel->load(std::memory_order_relaxed)) return cancelled(out);
+    if (stopRequested(cancel)) return cancelled(out);
     const int flag = ERKStepEvolve(run.mem, t1, run.y, &t, ARK_ONE_STEP);
     if (flag < 0) return fail("ARKODE (explicit Runge-Kutta) failed at t = " + std::to_string(t));
     const std::string over = overBudget(++out.steps, max_steps, settings.prorated_budget_floor, t0, t1, t);
@@ -728,7 +728,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   Vector y_grid(n);
   double t = t0;
   while (true) {
-    if (cancel && cancel->load(std::memory_order_relaxed)) return cancelled(out);
+    if (stopRequested(cancel)) return cancelled(out);
     const int flag = CVode(run.mem, t1, run.y, &t, CV_ONE_STEP);
     if (flag < 0) return fail("CVODES failed at t = " + std::to_string(t));
     ++out.steps;

@@ -1,6 +1,7 @@
 #include "marionette_morph/io/bvh.hpp"
 
 #include "byte_order_mark.hpp"
+#include "marionette_morph/io/input_limits.hpp"
 
 #include <algorithm>
 #include <Eigen/Geometry>
@@ -36,6 +37,7 @@ class Tokenizer {
     last_line_ = line;
   }
   bool done() const { return pos_ >= tokens_.size(); }
+  size_t remaining() const { return tokens_.size() - pos_; }
   int line() const { return done() ? last_line_ : tokens_[pos_].line; }
   const std::string& peek() const {
     static const std::string end = "<end of file>";
@@ -101,7 +103,11 @@ BvhChannel channelFromName(Tokenizer& tok) {
 bool isRotation(BvhChannel c) { return c == BvhChannel::kXrotation || c == BvhChannel::kYrotation || c == BvhChannel::kZrotation; }
 
 /// Parses "NAME { OFFSET x y z [CHANNELS n ...] (JOINT ...| End Site {...})* }".
-void parseJoint(Tokenizer& tok, BvhMotion& motion, int parent, const std::string& name, int& channels) {
+void parseJoint(Tokenizer& tok, BvhMotion& motion, int parent, const std::string& name, int& channels,
+                const InputLimits& limits, int depth) {
+  if (depth > limits.max_depth)
+    tok.fail("joint " + name + " is nested " + std::to_string(depth) + " deep, beyond the limit of " +
+             std::to_string(limits.max_depth) + " (InputLimits::max_depth)");
   if (motion.jointIndex(name) >= 0) tok.fail("joint name '" + name + "' is used twice");
   BvhJoint joint;
   joint.name = name;
@@ -118,6 +124,9 @@ void parseJoint(Tokenizer& tok, BvhMotion& motion, int parent, const std::string
     for (long i = 0; i < n; ++i) joint.channels.push_back(channelFromName(tok));
   }
   channels += static_cast<int>(joint.channels.size());
+  if (channels > limits.max_channels)
+    tok.fail("the hierarchy has more than " + std::to_string(limits.max_channels) +
+             " channels, the limit (--max-channels of morph and morph_client, InputLimits::max_channels)");
   motion.joints.push_back(joint);
   bool children = false;
   while (tok.peek() != "}") {
@@ -126,7 +135,7 @@ void parseJoint(Tokenizer& tok, BvhMotion& motion, int parent, const std::string
     if (keyword == "JOINT") {
       const std::string child = tok.next();
       if (child == "{" || child == "}") tok.fail("JOINT without a name in " + name);
-      parseJoint(tok, motion, index, child, channels);
+      parseJoint(tok, motion, index, child, channels, limits, depth + 1);
       children = true;
     } else if (keyword == "End") {
       tok.expect("Site", "after 'End' in " + name);
@@ -237,7 +246,7 @@ LeadingPose detectLeadingPose(const BvhMotion& motion) {
   return pose;
 }
 
-BvhMotion parseBvh(const std::string& text, const std::string& origin) {
+BvhMotion parseBvh(const std::string& text, const std::string& origin, const InputLimits& limits) {
   Tokenizer tok(text, origin);
   BvhMotion motion;
   motion.origin = origin;
@@ -246,19 +255,26 @@ BvhMotion parseBvh(const std::string& text, const std::string& origin) {
   const std::string root = tok.next();
   if (root == "{") tok.fail("ROOT without a name");
   int channels = 0;
-  parseJoint(tok, motion, -1, root, channels);
+  parseJoint(tok, motion, -1, root, channels, limits, 1);
   if (tok.peek() == "ROOT") tok.fail("a second ROOT: only one skeleton per file is supported");
   tok.expect("MOTION", "after the hierarchy");
   tok.expect("Frames:", "after MOTION");
   const int frames_line = tok.line();
   const long frames = tok.integer("Frames:");
   if (frames < 1) tok.failAt(frames_line, "Frames: " + std::to_string(frames) + " (needs at least one frame)");
+  if (frames > limits.max_samples)
+    tok.failAt(frames_line, "Frames: " + std::to_string(frames) + " is beyond the limit of " +
+                                std::to_string(limits.max_samples) +
+                                " (--max-samples of morph and morph_client, InputLimits::max_samples)");
   tok.expect("Frame", "after the frame count");
   tok.expect("Time:", "after 'Frame'");
   const int frame_time_line = tok.line();
   motion.frame_time = tok.number("Frame Time:");
   if (!(motion.frame_time > 0)) tok.failAt(frame_time_line, "Frame Time: must be > 0 s");
-  motion.frames.resize(frames, channels);
+  // Rows for the frames the file can hold (a count larger than its values is a
+  // truncated file, refused below at the first missing frame).
+  const long room = channels > 0 ? static_cast<long>(tok.remaining() / channels) + 1 : frames;
+  motion.frames.resize(std::min(frames, room), channels);
   int previous_line = tok.line() - 1;
   for (long k = 0; k < frames; ++k) {
     if (tok.done()) tok.fail("frame " + std::to_string(k) + " of " + std::to_string(frames) + " is missing");
@@ -283,12 +299,10 @@ BvhMotion parseBvh(const std::string& text, const std::string& origin) {
   return motion;
 }
 
-BvhMotion readBvh(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw MorphError(path + ": cannot open the BVH file");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return parseBvh(buffer.str(), path);
+BvhMotion readBvh(const std::string& path, const InputLimits& limits) {
+  return parseBvh(readTextFile(path, "the BVH file", limits.max_file_bytes,
+                               "--max-file-mb of morph and morph_client, InputLimits::max_file_bytes"),
+                  path, limits);
 }
 
 }  // namespace marionette_morph

@@ -1,6 +1,7 @@
 #include "marionette_morph/io/csv.hpp"
 
 #include "byte_order_mark.hpp"
+#include "marionette_morph/io/input_limits.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -26,9 +27,9 @@ std::vector<std::string> splitFields(const std::string& line) {
 }
 }  // namespace
 
-SourceMotion readSourceCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw MorphError(path + ": cannot open the source file (" + std::strerror(errno) + ")");
+SourceMotion readSourceCsv(const std::string& path, const InputLimits& limits) {
+  std::istringstream in(readTextFile(path, "the source file", limits.max_file_bytes,
+                                     "--max-file-mb of morph and morph_client, InputLimits::max_file_bytes"));
   SourceMotion motion;
   motion.origin = path;
   std::string line;
@@ -45,6 +46,10 @@ SourceMotion readSourceCsv(const std::string& path) {
   if (header[0] != "time")
     throw MorphError(path + ":" + std::to_string(header_line) + ": first column must be 'time', found '" + header[0] + "'");
   if (header.size() < 2) throw MorphError(path + ":" + std::to_string(header_line) + ": no joint columns after 'time'");
+  if (header.size() > static_cast<size_t>(limits.max_channels))
+    throw MorphError(path + ":" + std::to_string(header_line) + ": " + std::to_string(header.size()) +
+                     " columns, beyond the limit of " + std::to_string(limits.max_channels) +
+                     " (--max-channels of morph and morph_client, InputLimits::max_channels)");
   motion.joints.assign(header.begin() + 1, header.end());
   for (size_t j = 0; j < motion.joints.size(); ++j) {
     if (motion.joints[j].empty())
@@ -73,6 +78,9 @@ SourceMotion readSourceCsv(const std::string& path) {
     if (!rows.empty() && !(row[0] > rows.back()[0]))
       throw MorphError(at + "field 'time': " + fields[0] + " is not after the previous sample's time (" +
                        std::to_string(rows.back()[0]) + "): times must strictly increase");
+    if (rows.size() >= static_cast<size_t>(limits.max_samples))
+      throw MorphError(at + "more than " + std::to_string(limits.max_samples) +
+                       " samples, the limit (--max-samples of morph and morph_client, InputLimits::max_samples)");
     rows.push_back(std::move(row));
   }
   if (rows.size() < 2)

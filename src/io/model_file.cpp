@@ -1,4 +1,5 @@
 #include "marionette_morph/io/model_file.hpp"
+#include "marionette_morph/io/input_limits.hpp"
 
 #include <urdf_parser/urdf_parser.h>
 #include <yaml-cpp/yaml.h>
@@ -33,6 +34,9 @@ void addBodies(const urdf::ModelInterface& urdf, const urdf::Link& link, int par
                const std::vector<std::string>& kinematic, ModelDescription& d, const std::string& where) {
   for (const urdf::JointSharedPtr& joint : link.child_joints) {
     if (std::find(kinematic.begin(), kinematic.end(), joint->name) != kinematic.end()) continue;  // an actuator
+    if (d.bodies.size() >= static_cast<size_t>(kMaxModelBodies))
+      throw MorphError(where + ": more than " + std::to_string(kMaxModelBodies) +
+                       " bodies below the world link, the limit (kMaxModelBodies in model_file.hpp)");
     const urdf::LinkConstSharedPtr child = urdf.getLink(joint->child_link_name);
     BodyDescription b;
     b.name = joint->child_link_name;
@@ -87,7 +91,8 @@ ModelDescription loadModelDescription(const std::string& yaml_path) {
       if (!root[key]) throw MorphError(where + ": missing '" + key + "'");
     d.name = root["name"].as<std::string>();
     const std::string urdf_path = directoryOf(yaml_path) + "/" + root["urdf"].as<std::string>();
-    const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDFFile(urdf_path);
+    const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(
+        readTextFile(urdf_path, "the URDF file", kMaxModelFileBytes, "kMaxModelFileBytes: a marionette's URDF is a few kB"));
     if (!urdf) throw MorphError(urdf_path + ": not a valid URDF (urdfdom could not parse it)");
     const std::string world_link = root["world_link"].as<std::string>();
     const urdf::LinkConstSharedPtr world = urdf->getLink(world_link);
@@ -97,6 +102,9 @@ ModelDescription loadModelDescription(const std::string& yaml_path) {
     d.kinematic_variables = root["kinematic_variables"].as<std::vector<std::string>>();
     addBodies(*urdf, *world, -1, d.kinematic_variables, d, urdf_path);
     if (d.bodies.empty()) throw MorphError(where + ": no bodies below world_link '" + world_link + "'");
+    if (root["strings"].size() > static_cast<size_t>(kMaxModelStrings))
+      throw MorphError(where + ": " + std::to_string(root["strings"].size()) + " strings, beyond the limit of " +
+                       std::to_string(kMaxModelStrings) + " (kMaxModelStrings in model_file.hpp)");
     for (size_t i = 0; i < root["strings"].size(); ++i) {
       const YAML::Node s = root["strings"][i];
       const std::string at = where + ": strings[" + std::to_string(i) + "]";

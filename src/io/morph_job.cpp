@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <limits>
 
@@ -34,7 +35,16 @@ std::vector<std::string> builtinModelNames() {
   return names;
 }
 
+bool isPlainName(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (const char c : name)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-') return false;
+  return true;
+}
+
 std::shared_ptr<const Model> makeModel(const std::string& name) {
+  if (!isPlainName(name))
+    throw MorphError("'" + name + "' is not a model name (1 to 64 letters, digits, '_' and '-'; never a path)");
   const std::vector<std::string> names = builtinModelNames();
   if (std::find(names.begin(), names.end(), name) != names.end())
     return std::make_shared<const Model>(loadModelDescription(modelFilePath(name)));
@@ -278,11 +288,48 @@ void bvhWindow(const BvhMotion& motion, double start, double duration, int& firs
 }
 }  // namespace
 
+namespace {
+void checkHorizon(const std::string& path, const SourceMotion& motion, const SourceReadOptions& options) {
+  if (options.max_horizon > 0 && motion.duration() > options.max_horizon) {
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  ": the motion's %.3f s are beyond the limit of %.3g s (--max-horizon of morph and morph_client; or "
+                  "a shorter window with --start and --duration)",
+                  motion.duration(), options.max_horizon);
+    throw MorphError(path + text);
+  }
+}
+}  // namespace
+
+void applyLimitOption(SourceReadOptions& options, const std::string& key, const std::string& value) {
+  char* end = nullptr;
+  const double v = std::strtod(value.c_str(), &end);
+  if (value.empty() || *end != '\0' || !(v > 0) || !std::isfinite(v))
+    throw MorphError("--" + key + ": '" + value + "' is not a number > 0");
+  auto count = [&](double limit) {
+    if (v != std::floor(v) || v > limit) throw MorphError("--" + key + ": '" + value + "' is not a whole number up to " + std::to_string(static_cast<long>(limit)));
+  };
+  if (key == "max-file-mb") {
+    if (v > 1e6) throw MorphError("--" + key + ": '" + value + "' MB is more than this machine can read");
+    options.limits.max_file_bytes = static_cast<std::uint64_t>(v * (1 << 20));
+  } else if (key == "max-samples") {
+    count(1e12);
+    options.limits.max_samples = static_cast<long>(v);
+  } else if (key == "max-channels") {
+    count(1e9);
+    options.limits.max_channels = static_cast<int>(v);
+  } else if (key == "max-horizon") {
+    options.max_horizon = v;
+  } else {
+    throw MorphError("--" + key + ": not a limit option");
+  }
+}
+
 SourceRecording readSource(const std::string& path, const std::string& config_path, const SourceReadOptions& options) {
   const double start = options.start, duration = options.duration;
   SourceRecording recording;
   if (isBvh(path)) {
-    BvhMotion motion = readBvh(path);
+    BvhMotion motion = readBvh(path, options.limits);
     const BvhMapDescription map = loadBvhMap(config_path);
     if (!options.keep_leading_pose) {
       const LeadingPose pose = detectLeadingPose(motion);
@@ -302,11 +349,12 @@ SourceRecording readSource(const std::string& path, const std::string& config_pa
     int first, last;
     bvhWindow(motion, start, duration, first, last);
     recording.motion = mapBvh(motion, map, first, last);
+    checkHorizon(path, recording.motion, options);
     recording.skeleton = actorSkeleton(motion, map, first, last);
     return recording;
   }
   SourceMotion& motion = recording.motion;
-  motion = readSourceCsv(path);
+  motion = readSourceCsv(path, options.limits);
   if (start > 0 || duration > 0) {
     std::vector<int> keep;
     for (size_t k = 0; k < motion.times.size(); ++k)
@@ -322,6 +370,7 @@ SourceRecording readSource(const std::string& path, const std::string& config_pa
     motion.positions = positions;
     validateSourceMotion(motion);
   }
+  checkHorizon(path, motion, options);
   return recording;
 }
 

@@ -11,6 +11,20 @@ int SourceMotion::jointIndex(const std::string& name) const {
   return -1;
 }
 
+SourceMotion repeatedMotion(const SourceMotion& one, int times) {
+  SourceMotion m;
+  m.origin = one.origin + " x" + std::to_string(times);
+  m.joints = one.joints;
+  const int n = static_cast<int>(one.times.size());
+  m.positions.resize((n - 1) * times + 1, one.joints.size());
+  for (int r = 0; r < times; ++r)
+    for (int k = (r == 0 ? 0 : 1); k < n; ++k) {
+      m.positions.row(static_cast<int>(m.times.size())) = one.positions.row(k);
+      m.times.push_back(r * one.duration() + one.times[k]);
+    }
+  return m;
+}
+
 void validateSourceMotion(const SourceMotion& m) {
   const std::string where = m.origin.empty() ? "source motion" : m.origin;
   if (m.joints.empty()) throw MorphError(where + ": no joints");

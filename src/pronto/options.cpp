@@ -2,6 +2,7 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
 #include <functional>
 #include <map>
 #include "../yaml_file.hpp"
@@ -58,6 +59,7 @@ bool isInitialGuess(const std::string& name) { return name == "given" || name ==
 void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& where) {
   applyMap(node,
            {{"max_iterations", setter(o.max_iterations)},
+            {"max_wall_time", setter(o.max_wall_time)},
             {"initial_guess", setter(o.initial_guess)},
             {"string_tracking_bandwidth", setter(o.string_tracking_bandwidth)},
             {"tolerance", setter(o.tolerance)},
@@ -106,6 +108,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
     throw MorphError(where + ".initial_guess: must be 'given' or 'string_tracking'");
   if (!(o.string_tracking_bandwidth > 0)) throw MorphError(where + ".string_tracking_bandwidth: must be > 0 (rad/s)");
   if (o.max_iterations < 0) throw MorphError(where + ".max_iterations: must be >= 0");
+  if (!(o.max_wall_time >= 0) || !std::isfinite(o.max_wall_time))
+    throw MorphError(where + ".max_wall_time: must be a finite time >= 0 (s; 0: no limit)");
   if (!(o.tolerance > 0)) throw MorphError(where + ".tolerance: must be > 0");
   if (!(o.armijo_beta > 0 && o.armijo_beta < 1)) throw MorphError(where + ".armijo_beta: must be in (0, 1)");
   if (!(o.armijo_alpha > 0 && o.armijo_alpha < 0.5)) throw MorphError(where + ".armijo_alpha: must be in (0, 0.5)");

@@ -25,6 +25,7 @@ const char* toString(SolverStatus status) {
     case SolverStatus::kLineSearchFailed: return "line_search_failed";
     case SolverStatus::kCancelled: return "cancelled";
     case SolverStatus::kFailed: return "failed";
+    case SolverStatus::kTimeLimit: return "time_limit";
   }
   return "unknown";
 }
@@ -77,6 +78,12 @@ class SolveRun {
   SolveRun(const MorphProblem& problem, const SolverOptions& options, const IterationCallback& callback,
            const std::atomic<bool>* cancel)
       : problem_(problem), options_(options), callback_(callback), cancel_(cancel), start_(Clock::now()) {
+    if (options_.max_wall_time > 0) {
+      const auto deadline = start_ + std::chrono::duration_cast<Clock::duration>(
+                                         std::chrono::duration<double>(options_.max_wall_time));
+      integrator_.setDeadline(deadline);
+      side_integrator_.setDeadline(deadline);
+    }
     Cost cost = problem_.makeCost();
     if (cost.constantHessian()) {
       running_curvature_ = 0.5 * cost.stateHessianDiagonal().sum();
@@ -150,7 +157,8 @@ class SolveRun {
     phase_start_ = now;
     return s;
   }
-  bool cancelled() const { return cancel_ && cancel_->load(); }
+  /// A cancel was asked for, or the wall-time budget (SolverOptions::max_wall_time) is spent.
+  bool cancelled() const { return (cancel_ && cancel_->load()) || integrator_.pastDeadline(); }
   /// The cost of a state error of `absolute_tolerance` in every component, over the
   /// horizon and at its end: the least cost an integration at that tolerance resolves.
   /// (e' (H / 2) e for e of that size in every component is absolute_tolerance^2 tr(H) / 2,
@@ -277,10 +285,19 @@ class SolveRun {
 void SolveRun::finish(SolverStatus status, const std::string& message) {
   result_.status = status;
   result_.message = message;
+  // Integrations stop at the deadline as if cancelled: said as what it is.
+  if (status == SolverStatus::kCancelled && !(cancel_ && cancel_->load()) && integrator_.pastDeadline()) {
+    char text[160];
+    std::snprintf(text, sizeof text,
+                  "stopped at the wall-time limit of %g s (max_wall_time): the best admissible iterate so far",
+                  options_.max_wall_time);
+    result_.status = status = SolverStatus::kTimeLimit;
+    result_.message = text;
+  }
   if (!result_.initial_guess_failure.empty())
     result_.message += " (initial guess: the given curve; " + result_.initial_guess_failure + ")";
   result_.continuous_cost = result_.cost;
-  if (status == SolverStatus::kCancelled && !result_.trajectory.x.empty()) {
+  if ((status == SolverStatus::kCancelled || status == SolverStatus::kTimeLimit) && !result_.trajectory.x.empty()) {
     result_.message += kPromptStop;
   } else if (!result_.trajectory.x.empty()) {
     // Report with inputs linear between the samples, as the results are read.

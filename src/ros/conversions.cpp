@@ -279,12 +279,21 @@ Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where
 
 MorphFeedback createFeedbackMsg(const IterationReport& report) {
   MorphFeedback fb;
+  fb.state = "running";
+  fb.queue_position = 0;
   fb.iteration = report.iteration;
   fb.cost = report.cost;
   fb.descent = report.descent;
   fb.method = toString(report.method);
   fb.step = report.step;
   fb.elapsed = report.elapsed_s;
+  return fb;
+}
+
+MorphFeedback createQueuedFeedbackMsg(int queue_position) {
+  MorphFeedback fb;
+  fb.state = "queued";
+  fb.queue_position = queue_position;
   return fb;
 }
 
@@ -296,6 +305,7 @@ MorphResult createResultMsg(const SolverResult& result, const SampledResult& sam
     case SolverStatus::kLineSearchFailed: msg.error_code = MorphResult::LINE_SEARCH_FAILED; break;
     case SolverStatus::kCancelled: msg.error_code = MorphResult::PREEMPTED; break;
     case SolverStatus::kFailed: msg.error_code = MorphResult::OPTIMIZER_FAILED; break;
+    case SolverStatus::kTimeLimit: msg.error_code = MorphResult::TIME_LIMIT; break;
   }
   msg.converged = result.converged();
   msg.iterations = result.iterations;

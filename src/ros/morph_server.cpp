@@ -1,6 +1,7 @@
 #include "marionette_morph/ros/morph_server.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 
 #include "marionette_morph/mapping/skeleton.hpp"
@@ -16,13 +17,36 @@ MorphResult outcome(int error_code, const std::string& message) {
   result.message = message;
   return result;
 }
+
+void cancelWaiting(MorphServer::GoalHandle goal, const std::string& text) {
+  goal.setCanceled(outcome(MorphResult::PREEMPTED, text), text);
+}
 }  // namespace
 
-MorphServer::MorphServer(const ros::NodeHandle& private_nh) : nh_(private_nh) {
+void MorphServer::readLimits() {
   nh_.param("max_horizon", max_horizon_, max_horizon_);
+  nh_.param("max_source_points", max_source_points_, max_source_points_);
+  nh_.param("max_wall_time", max_wall_time_, max_wall_time_);
+  nh_.param("max_queued_goals", max_queued_goals_, max_queued_goals_);
+  nh_.param("workers", worker_count_, worker_count_);
   nh_.param("frame_id", frame_id_, frame_id_);
   nh_.param("strict_joints", strict_joints_, strict_joints_);
-  if (!(max_horizon_ > 0)) throw MorphError(nh_.resolveName("max_horizon") + ": must be > 0 (s)");
+  std::string policy = "queue";
+  nh_.param("goal_policy", policy, policy);
+  auto name = [this](const char* key) { return nh_.resolveName(key); };
+  if (policy == "queue") policy_ = GoalPolicy::kQueue;
+  else if (policy == "preempt") policy_ = GoalPolicy::kPreempt;
+  else throw MorphError(name("goal_policy") + ": '" + policy + "' is not 'queue' or 'preempt'");
+  if (!(max_horizon_ > 0) || !std::isfinite(max_horizon_)) throw MorphError(name("max_horizon") + ": must be > 0 (s)");
+  if (max_source_points_ < 2) throw MorphError(name("max_source_points") + ": must be >= 2");
+  if (!(max_wall_time_ >= 0) || !std::isfinite(max_wall_time_))
+    throw MorphError(name("max_wall_time") + ": must be a finite time >= 0 (s; 0: no limit)");
+  if (max_queued_goals_ < 0) throw MorphError(name("max_queued_goals") + ": must be >= 0");
+  if (worker_count_ < 1 || worker_count_ > 64) throw MorphError(name("workers") + ": must be 1 to 64");
+}
+
+MorphServer::MorphServer(const ros::NodeHandle& private_nh) : nh_(private_nh) {
+  readLimits();
   XmlRpc::XmlRpcValue models;
   if (nh_.getParam("models", models)) {
     if (models.getType() != XmlRpc::XmlRpcValue::TypeStruct)
@@ -43,24 +67,40 @@ MorphServer::MorphServer(const ros::NodeHandle& private_nh) : nh_(private_nh) {
   trajectory_pub_ = nh_.advertise<trajectory_msgs::JointTrajectory>("admissible_trajectory", 1, true);
   strings_pub_ = nh_.advertise<StringTrajectory>("string_setpoints", 1, true);
   skeleton_pub_ = nh_.advertise<SkeletonTrajectory>("source_skeleton", 1, true);
-  worker_ = std::thread([this] { workerLoop(); });
+  for (int k = 0; k < worker_count_; ++k) {
+    workers_.push_back(std::make_unique<Worker>());
+    Worker& worker = *workers_.back();
+    worker.thread = std::thread([this, &worker] { workerLoop(worker); });
+  }
   server_ = std::make_unique<ActionServer>(
       nh_, "morph", [this](GoalHandle g) { onGoal(g); }, [this](GoalHandle g) { onCancel(g); }, false);
   server_->start();
   std::string names;
   for (const auto& kv : configs_) names += (names.empty() ? "" : ", ") + kv.first;
-  ROS_INFO("morph_server: serving %s (models: %s)", nh_.resolveName("morph").c_str(), names.c_str());
+  ROS_INFO("morph_server: serving %s (models: %s; goal policy %s, %d worker%s)", nh_.resolveName("morph").c_str(),
+           names.c_str(), policy_ == GoalPolicy::kQueue ? "queue" : "preempt", worker_count_,
+           worker_count_ == 1 ? "" : "s");
 }
 
 MorphServer::~MorphServer() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     shutdown_ = true;
-    stop_reason_ = "the server is shutting down";
+    for (auto& worker : workers_) {
+      worker->stop_reason = "the server is shutting down";
+      worker->stop = true;
+    }
   }
-  stop_ = true;
   wake_.notify_all();
-  if (worker_.joinable()) worker_.join();
+  for (auto& worker : workers_)
+    if (worker->thread.joinable()) worker->thread.join();
+  // Answer what is still waiting.
+  std::deque<std::unique_ptr<Job>> left;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    left.swap(queue_);
+  }
+  for (auto& job : left) cancelWaiting(job->goal, "the server is shutting down");
   server_.reset();
 }
 
@@ -69,8 +109,12 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
   std::string known;
   for (const auto& kv : configs_) known += (known.empty() ? "" : ", ") + kv.first;
   if (g.model.empty()) throw MorphError("goal.model: empty (known models: " + known + ")");
+  if (!isPlainName(g.model))
+    throw MorphError("goal.model: '" + g.model + "' is not a model name (1 to 64 letters, digits, '_' and '-'; never a path)");
   const auto it = configs_.find(g.model);
   if (it == configs_.end()) throw MorphError("goal.model: unknown model '" + g.model + "' (known models: " + known + ")");
+  if (!g.map.empty() && !isPlainName(g.map))
+    throw MorphError("goal.map: '" + g.map + "' is not a map name (1 to 64 letters, digits, '_' and '-'; never a path)");
   Job job{goal, it->second, {}, {}, {}};
   try {
     job.config.selectMap(g.map);
@@ -86,10 +130,27 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
     throw MorphError("goal.initial_guess: unknown '" + g.initial_guess +
                      "' (\"given\", \"string_tracking\" or \"\" for the server's)");
   if (!g.initial_guess.empty()) job.config.options.initial_guess = g.initial_guess;
+  char text[240];
+  if (!(g.max_wall_time >= 0) || !std::isfinite(g.max_wall_time))
+    throw MorphError("goal.max_wall_time: must be a finite time >= 0 (s; 0 = the server's)");
+  if (max_wall_time_ > 0 && g.max_wall_time > max_wall_time_) {
+    std::snprintf(text, sizeof text, "goal.max_wall_time: %g s is beyond the server's limit of %g s (parameter %s)",
+                  g.max_wall_time, max_wall_time_, nh_.resolveName("max_wall_time").c_str());
+    throw MorphError(text);
+  }
+  // The budget: the goal's, else the server's, and never more than the model's own option.
+  double budget = g.max_wall_time > 0 ? g.max_wall_time : max_wall_time_;
+  const double configured = job.config.options.max_wall_time;
+  if (configured > 0 && (budget == 0 || configured < budget)) budget = configured;
+  job.config.options.max_wall_time = budget;
+  if (g.source.points.size() > static_cast<size_t>(max_source_points_)) {
+    std::snprintf(text, sizeof text, "goal.source.points: %zu points are beyond the limit of %d (parameter %s)",
+                  g.source.points.size(), max_source_points_, nh_.resolveName("max_source_points").c_str());
+    throw MorphError(text);
+  }
   job.motion = readSourceMotionMsg(g.source, "goal.source");
   if (job.motion.duration() > max_horizon_) {
-    char text[160];
-    std::snprintf(text, sizeof(text), "goal.source: horizon %.3f s is beyond the maximum %.3f s (parameter %s)",
+    std::snprintf(text, sizeof text, "goal.source: horizon %.3f s is beyond the maximum %.3f s (parameter %s)",
                   job.motion.duration(), max_horizon_, nh_.resolveName("max_horizon").c_str());
     throw MorphError(text);
   }
@@ -100,89 +161,115 @@ MorphServer::Job MorphServer::validate(GoalHandle goal) const {
   return job;
 }
 
+std::vector<std::pair<MorphServer::GoalHandle, int>> MorphServer::queuePlaces() const {
+  std::vector<std::pair<GoalHandle, int>> places;
+  for (size_t k = 0; k < queue_.size(); ++k) places.emplace_back(queue_[k]->goal, static_cast<int>(k + 1));
+  return places;
+}
+
 void MorphServer::onGoal(GoalHandle goal) {
-  std::optional<Job> job;
+  auto job = std::make_unique<Job>();
   try {
-    job = validate(goal);
+    *job = validate(goal);
   } catch (const std::exception& e) {
     ROS_WARN("morph_server: goal rejected: %s", e.what());
     goal.setRejected(outcome(MorphResult::INVALID_GOAL, e.what()), e.what());
     return;
   }
-  goal.setAccepted("valid goal: " + std::to_string(job->motion.times.size()) + " source samples over " +
-                   std::to_string(job->motion.duration()) + " s");
-  std::optional<Job> replaced;
+  const std::string accepted = "valid goal: " + std::to_string(job->motion.times.size()) + " source samples over " +
+                               std::to_string(job->motion.duration()) + " s";
+  std::deque<std::unique_ptr<Job>> replaced;
   {
+    // Held while the goal is accepted and told its place: a worker takes it only after,
+    // so its first running feedback comes after its queued one.
     std::lock_guard<std::mutex> lock(mutex_);
-    if (pending_) replaced = std::move(pending_);
-    pending_ = std::move(job);
-    if (active_) {
-      stop_reason_ = "preempted by a newer goal";
-      stop_ = true;
+    if (shutdown_) {
+      const std::string text = "the server is shutting down";
+      goal.setRejected(outcome(MorphResult::SERVER_BUSY, text), text);
+      return;
     }
+    if (policy_ == GoalPolicy::kQueue) {
+      // Goals that would wait for a worker with this one, beside the idle workers.
+      long idle = 0;
+      for (const auto& worker : workers_) idle += worker->goal ? 0 : 1;
+      const long waiting = static_cast<long>(queue_.size()) + 1 - idle;
+      if (waiting > max_queued_goals_) {
+        const std::string text = "the queue is full: " + std::to_string(waiting - 1) +
+                                 " goals are waiting, the limit (parameter " + nh_.resolveName("max_queued_goals") +
+                                 "); try again later";
+        ROS_WARN("morph_server: goal rejected: %s", text.c_str());
+        goal.setRejected(outcome(MorphResult::SERVER_BUSY, text), text);
+        return;
+      }
+    } else {
+      replaced.swap(queue_);
+      for (auto& worker : workers_)
+        if (worker->goal) {
+          worker->stop_reason = "preempted by a newer goal";
+          worker->stop = true;
+        }
+    }
+    goal.setAccepted(accepted);
+    queue_.push_back(std::move(job));
+    goal.publishFeedback(createQueuedFeedbackMsg(static_cast<int>(queue_.size())));
   }
-  wake_.notify_all();
-  if (replaced) {
-    const std::string text = "replaced by a newer goal before it started";
-    replaced->goal.setCanceled(outcome(MorphResult::PREEMPTED, text), text);
-  }
+  wake_.notify_one();
+  for (auto& waiting : replaced) cancelWaiting(waiting->goal, "replaced by a newer goal before it started");
 }
 
 void MorphServer::onCancel(GoalHandle goal) {
-  std::optional<Job> cancelled;
+  std::unique_ptr<Job> cancelled;
+  std::vector<std::pair<GoalHandle, int>> places;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (pending_ && pending_->goal == goal) {
-      cancelled = std::move(pending_);
-      pending_.reset();
-    } else if (active_ && *active_ == goal) {
-      stop_reason_ = "cancelled by the client";
-      stop_ = true;
-    }
+    for (auto it = queue_.begin(); it != queue_.end(); ++it)
+      if ((*it)->goal == goal) {
+        cancelled = std::move(*it);
+        queue_.erase(it);
+        places = queuePlaces();
+        break;
+      }
+    if (!cancelled)
+      for (auto& worker : workers_)
+        if (worker->goal && *worker->goal == goal) {
+          worker->stop_reason = "cancelled by the client";
+          worker->stop = true;
+        }
   }
-  if (cancelled) {
-    const std::string text = "cancelled before it started";
-    cancelled->goal.setCanceled(outcome(MorphResult::PREEMPTED, text), text);
-  }
+  if (!cancelled) return;
+  cancelWaiting(cancelled->goal, "cancelled by the client while queued");
+  for (auto& [waiting, place] : places) waiting.publishFeedback(createQueuedFeedbackMsg(place));
 }
 
-void MorphServer::workerLoop() {
+void MorphServer::workerLoop(Worker& worker) {
   for (;;) {
-    std::optional<Job> job;
+    std::unique_ptr<Job> job;
+    std::vector<std::pair<GoalHandle, int>> places;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [this] { return shutdown_ || pending_.has_value(); });
+      wake_.wait(lock, [this] { return shutdown_ || !queue_.empty(); });
       if (shutdown_) break;
-      job = std::move(pending_);
-      pending_.reset();
-      active_ = job->goal;
-      stop_ = false;
-      stop_reason_.clear();
+      job = std::move(queue_.front());
+      queue_.pop_front();
+      worker.goal = job->goal;
+      worker.stop = false;
+      worker.stop_reason.clear();
+      places = queuePlaces();
     }
+    for (auto& [waiting, place] : places) waiting.publishFeedback(createQueuedFeedbackMsg(place));
     try {
-      run(*job);
+      run(*job, worker);
     } catch (const std::exception& e) {
       const std::string text = std::string("the morph failed: ") + e.what();
       ROS_ERROR("morph_server: %s", text.c_str());
       job->goal.setAborted(outcome(MorphResult::OPTIMIZER_FAILED, text), text);
     }
     std::lock_guard<std::mutex> lock(mutex_);
-    active_.reset();
-  }
-  // Shutting down: answer what is still waiting.
-  std::optional<Job> left;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    left = std::move(pending_);
-    pending_.reset();
-  }
-  if (left) {
-    const std::string text = "the server is shutting down";
-    left->goal.setCanceled(outcome(MorphResult::PREEMPTED, text), text);
+    worker.goal.reset();
   }
 }
 
-void MorphServer::run(Job& job) {
+void MorphServer::run(Job& job, Worker& worker) {
   GoalHandle& goal = job.goal;
   const Model& model = *job.problem.model;
   ROS_INFO("morph_server: morphing %zu samples (%.3f s) onto %s with map %s", job.motion.times.size(),
@@ -190,12 +277,18 @@ void MorphServer::run(Job& job) {
   ProntoSolver solver(job.problem, job.config.options);
   const TrajectoryPair initial = constantTrajectory(job.problem.start_time, job.problem.end_time,
                                                     job.problem.initial_state, Vector::Zero(model.numInput()));
-  SolverResult result =
-      solver.solve(initial, [&goal](const IterationReport& r) { goal.publishFeedback(createFeedbackMsg(r)); }, &stop_);
+  SolverResult result = solver.solve(
+      initial, [&goal](const IterationReport& r) { goal.publishFeedback(createFeedbackMsg(r)); }, &worker.stop);
   result.message += unsmoothedSourceHint(job.config, result);
   if (result.trajectory.x.empty()) {
     const std::string text = "no admissible trajectory: " + result.message;
-    goal.setAborted(outcome(MorphResult::OPTIMIZER_FAILED, text), text);
+    const int code = result.status == SolverStatus::kCancelled   ? MorphResult::PREEMPTED
+                     : result.status == SolverStatus::kTimeLimit ? MorphResult::TIME_LIMIT
+                                                                 : MorphResult::OPTIMIZER_FAILED;
+    if (result.status == SolverStatus::kCancelled)
+      goal.setCanceled(outcome(code, text), text);
+    else
+      goal.setAborted(outcome(code, text), text);
     return;
   }
   const SampledResult samples = sampleResult(job.problem, result.trajectory);
@@ -212,7 +305,7 @@ void MorphServer::run(Job& job) {
   std::string reason;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    reason = stop_reason_;
+    reason = worker.stop_reason;
   }
   if (result.status == SolverStatus::kCancelled) {  // createResultMsg: error_code PREEMPTED
     msg.message = (reason.empty() ? "stopped" : reason) + ": " + msg.message;

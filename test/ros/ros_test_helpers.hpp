@@ -35,6 +35,16 @@ inline MorphGoal wavingGoal(double until = 1e9) {
   return goal;
 }
 
+/// The waving motion repeated `times` times back to back (it starts and ends at rest):
+/// a goal that runs long enough (the 80 s one about 2 s) for others to queue behind it.
+inline MorphGoal repeatedWavingGoal(int times) {
+  MorphGoal goal;
+  goal.model = "paper_arm";
+  goal.source = createSourceTrajectoryMsg(
+      repeatedMotion(readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv"), times));
+  return goal;
+}
+
 /// Polls `done` every 5 ms until it holds or `timeout` (s, wall time) passes.
 inline bool waitFor(const std::function<bool()>& done, double timeout) {
   const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(timeout);

@@ -149,7 +149,13 @@ TEST_F(MorphServerTest, WavingGoalConvergesWithFeedbackEveryIterationWhileBadGoa
   ASSERT_EQ(result->strings.points.size(), 1001u);
   ASSERT_EQ(result->desired.points.size(), 1001u);
   ASSERT_FALSE(result->source_skeleton.frames.empty());
-  // One feedback per iteration (iterate 0 included), matching the cost history.
+  // First "queued" at place 1 (the server was idle: the worker takes it at once), then
+  // one feedback per iteration (iterate 0 included), matching the cost history.
+  ASSERT_FALSE(feedback.items.empty());
+  EXPECT_EQ(feedback.items.front().state, "queued");
+  EXPECT_EQ(feedback.items.front().queue_position, 1);
+  feedback.items.erase(feedback.items.begin());
+  for (const MorphFeedback& f : feedback.items) EXPECT_EQ(f.state, "running");
   ASSERT_EQ(feedback.size(), result->cost_history.size());
   for (size_t i = 0; i < feedback.items.size(); ++i) {
     EXPECT_EQ(feedback.items[i].iteration, static_cast<int>(i));
@@ -312,27 +318,6 @@ TEST_F(MorphServerTest, CancelIsPreemptedWithinHalfASecondWithTheBestAdmissibleT
   EXPECT_LT(result->max_loop_residual, 1e-9);
   ASSERT_GE(result->cost_history.size(), 3u);
   EXPECT_LE(result->final_cost, result->cost_history.front());
-}
-
-TEST_F(MorphServerTest, NewGoalPreemptsTheRunningOneAndSucceeds) {
-  // The second client is connected before the first goal goes out: the 10 s morph runs
-  // about 0.2 s, and connecting after its first feedback once took longer than the rest
-  // of it (the first goal had SUCCEEDED when the second arrived).
-  Client second(kAction, true);
-  ASSERT_TRUE(second.waitForServer(ros::Duration(10.0)));
-  FeedbackLog feedback;
-  send(client, wavingGoal(), &feedback);
-  ASSERT_TRUE(waitFor([&] { return feedback.size() >= 1; }, 60.0));
-  ASSERT_EQ(client.getState(), State::ACTIVE) << "the first goal ended before the second was sent";
-  second.sendGoal(wavingGoal(2.0));
-  ASSERT_TRUE(done(client, 5.0));
-  EXPECT_EQ(client.getState(), State::PREEMPTED);
-  EXPECT_NE(client.getResult()->message.find("preempted by a newer goal"), std::string::npos)
-      << client.getResult()->message;
-  EXPECT_FALSE(client.getResult()->trajectory.points.empty());
-  ASSERT_TRUE(done(second, 120.0));
-  EXPECT_EQ(second.getState(), State::SUCCEEDED) << second.getState().getText();
-  EXPECT_EQ(second.getResult()->trajectory.points.size(), 201u);
 }
 
 TEST_F(MorphServerTest, IterationLimitIsAbortedButCarriesTheBestAdmissibleTrajectory) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <memory>
 #include <string>
 #include <vector>
@@ -125,13 +126,26 @@ class CvodesIntegrator {
                                DenseTrajectory* record = nullptr,
                                const std::atomic<bool>* cancel = nullptr);
 
+  /// A time after which every integration stops at its next step as if cancelled
+  /// (status kCancelled, message "deadline"): a wall-time budget over many integrations.
+  /// The default, time_point::max(), never comes.
+  void setDeadline(std::chrono::steady_clock::time_point deadline) { deadline_ = deadline; }
+  bool pastDeadline() const {
+    return deadline_ != std::chrono::steady_clock::time_point::max() && std::chrono::steady_clock::now() >= deadline_;
+  }
+
   struct Impl;  // SUNDIALS state (defined in the source file)
 
  private:
   IntegrationOutcome integrateExplicit(OdeSystem& system, double t0, double t1, const Vector& y0,
                                        const std::vector<double>& grid, const IntegratorSettings& settings,
                                        DenseTrajectory* record, const std::atomic<bool>* cancel);
+  /// The cancel flag is set or the deadline has passed.
+  bool stopRequested(const std::atomic<bool>* cancel) const {
+    return (cancel && cancel->load(std::memory_order_relaxed)) || pastDeadline();
+  }
   std::unique_ptr<Impl> impl_;
+  std::chrono::steady_clock::time_point deadline_ = std::chrono::steady_clock::time_point::max();
 };
 
 }  // namespace marionette_morph

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "marionette_morph/core/types.hpp"
+#include "marionette_morph/io/input_limits.hpp"
 
 namespace marionette_morph {
 
@@ -65,8 +66,9 @@ LeadingPose detectLeadingPose(const BvhMotion& motion);
 
 /// Reads a BVH file. Throws MorphError naming file, line and the token at fault
 /// (e.g. "walk.bvh:12: expected '{' after JOINT LeftLeg, found 'OFFSET'").
-BvhMotion readBvh(const std::string& path);
+/// A file beyond `limits` (size, frames, channels, nesting) is refused, naming the limit.
+BvhMotion readBvh(const std::string& path, const InputLimits& limits = InputLimits());
 /// The same from text; `origin` names it in messages.
-BvhMotion parseBvh(const std::string& text, const std::string& origin);
+BvhMotion parseBvh(const std::string& text, const std::string& origin, const InputLimits& limits = InputLimits());
 
 }  // namespace marionette_morph

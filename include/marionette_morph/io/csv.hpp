@@ -5,10 +5,12 @@
 
 #include <string>
 
+#include "marionette_morph/io/input_limits.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
 
 namespace marionette_morph {
 
-SourceMotion readSourceCsv(const std::string& path);
+/// A file beyond `limits` (size, samples, columns) is refused, naming the limit.
+SourceMotion readSourceCsv(const std::string& path, const InputLimits& limits = InputLimits());
 
 }  // namespace marionette_morph

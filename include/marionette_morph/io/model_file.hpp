@@ -32,8 +32,14 @@
 
 namespace marionette_morph {
 
+/// The most moving bodies and strings a model may have (the puppet: 40 and 6): the
+/// optimizer's work grows with the cube of the state's size.
+inline constexpr int kMaxModelBodies = 256;
+inline constexpr int kMaxModelStrings = 64;
+
 /// The description from a model YAML (and the URDF it names), rest pose included.
-/// Throws MorphError naming the file and the key, joint or link at fault.
+/// Throws MorphError naming the file and the key, joint or link at fault; a file above
+/// kMaxModelFileBytes or a model above kMaxModelBodies or kMaxModelStrings is refused.
 ModelDescription loadModelDescription(const std::string& yaml_path);
 
 /// The folder holding the package's config/, urdf/, data/ and scripts/: the

@@ -6,11 +6,15 @@
 #include <memory>
 #include <string>
 
+#include "marionette_morph/io/input_limits.hpp"
 #include "marionette_morph/mapping/skeleton.hpp"
 #include "marionette_morph/mapping/source_map.hpp"
 #include "marionette_morph/pronto/solver.hpp"
 
 namespace marionette_morph {
+
+/// A model's or a map's name: 1 to 64 letters, digits, '_' and '-' (never a path).
+bool isPlainName(const std::string& name);
 
 /// Names of the package's models: every config/<name>.model.yaml.
 std::vector<std::string> builtinModelNames();
@@ -71,7 +75,18 @@ struct SourceReadOptions {
   /// BVH: a pose the recording leaves in one frame at its start (a calibration T-pose,
   /// detectLeadingPose) is dropped, and time 0 is the frame after it, unless this is set.
   bool keep_leading_pose = false;
+  /// What the file may hold (size, samples, channels): InputLimits.
+  InputLimits limits{};
+  /// s: the longest window accepted (the optimizer's memory and time grow with it: the
+  /// puppet's 10 s windows peak near 0.5 GB); 0: no limit.
+  double max_horizon = 600.0;
 };
+
+/// The tools' limit options (morph, morph_client): `key` one of kLimitOptions without
+/// its dashes ("max-file-mb", "max-samples", "max-channels", "max-horizon"), `value` its
+/// text. Throws MorphError naming the option for a value that is not a number > 0.
+inline constexpr const char* kLimitOptions[] = {"--max-file-mb", "--max-samples", "--max-channels", "--max-horizon"};
+void applyLimitOption(SourceReadOptions& options, const std::string& key, const std::string& value);
 
 /// Reads a CSV (time,<joint>...) or BVH motion-capture file; BVH goes through the
 /// `bvh_map:` of the configuration at `config_path`. The window [start, start + duration)

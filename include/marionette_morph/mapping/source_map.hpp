@@ -29,6 +29,10 @@ struct SourceMotion {
 /// Throws MorphError naming the sample and joint at fault.
 void validateSourceMotion(const SourceMotion& motion);
 
+/// `one` played `times` times back to back (the last sample of each copy is the first
+/// of the next: for a motion that ends where it starts, such as the waving one).
+SourceMotion repeatedMotion(const SourceMotion& one, int times);
+
 struct JointMapEntry {
   std::string target;   ///< configuration variable of the marionette
   std::string source;   ///< joint of the source motion

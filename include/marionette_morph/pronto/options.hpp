@@ -15,6 +15,11 @@ inline constexpr double kDefaultLinearizationSpacing = 0.01;
 
 struct SolverOptions {
   int max_iterations = 50;
+  /// A budget of wall-clock time for the solve (s; 0: none). When it runs out the solve
+  /// stops at the next integrator step and returns the best admissible iterate so far
+  /// (status time_limit; its inputs the optimizer's continuous ones, not resampled,
+  /// since resampling would take more time).
+  double max_wall_time = 0.0;
   /// The first iterate: "given" projects the curve handed to solve() open loop (the
   /// callers hand it the marionette held still at its initial state with zero inputs,
   /// as both benchmark problems pin it). "string_tracking" starts from the marionette

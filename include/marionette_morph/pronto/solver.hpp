@@ -62,7 +62,7 @@ struct IterationReport {
   double line_search_s = 0.0;  ///< Armijo trials (projections)
 };
 
-enum class SolverStatus { kConverged, kIterationLimit, kLineSearchFailed, kCancelled, kFailed };
+enum class SolverStatus { kConverged, kIterationLimit, kLineSearchFailed, kCancelled, kFailed, kTimeLimit };
 const char* toString(SolverStatus status);
 
 struct SolverResult {

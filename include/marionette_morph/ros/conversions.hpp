@@ -57,7 +57,10 @@ SkeletonTrajectory createSkeletonTrajectoryMsg(const Skeleton& skeleton, const r
 /// differs from point_names, times not strictly increasing, NaN or Inf.
 Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where);
 
+/// Feedback of a running goal: one optimizer iteration (state "running").
 MorphFeedback createFeedbackMsg(const IterationReport& report);
+/// Feedback of a goal waiting in the server's queue: its place (1: next).
+MorphFeedback createQueuedFeedbackMsg(int queue_position);
 
 /// The optimizer's outcome as an action result (error_code from the status; the
 /// trajectory messages are filled by the caller).

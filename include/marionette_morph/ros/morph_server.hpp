@@ -1,4 +1,4 @@
-// The morph action server: validates goals, runs the optimizer on one worker thread,
+// The morph action server: validates goals, runs the optimizer on worker threads,
 // reports every iteration as action feedback, and publishes a successful result on
 // latched topics.
 //
@@ -8,16 +8,27 @@
 //   topic   string_setpoints       marionette_morph/StringTrajectory (latched)
 //   topic   source_skeleton        marionette_morph/SkeletonTrajectory (latched)
 // Parameters:
-//   models/<name>   the model's configuration (map, weights, optimizer; the layout of
-//                   config/paper_arm.yaml); absent: every package model that has a
-//                   morph configuration config/<name>.yaml
-//   max_horizon     longest source motion accepted (s, default 120)
-//   frame_id        frame of the model's world (default "model_world")
-//   strict_joints   reject source joints the map does not use (default true)
+//   models/<name>      the model's configuration (map, weights, optimizer; the layout of
+//                      config/paper_arm.yaml); absent: every package model that has a
+//                      morph configuration config/<name>.yaml
+//   max_horizon        longest source motion accepted (s, default 120)
+//   max_source_points  most points a goal's source may have (default 100000)
+//   max_wall_time      optimizer time budget per goal (s, default 600; 0: none); a goal
+//                      may ask for less (goal.max_wall_time), not for more
+//   goal_policy        "queue" (default) or "preempt", see below
+//   max_queued_goals   queue: most goals waiting at once (default 16)
+//   workers            goals solved at a time, each on its own thread (default 1)
+//   frame_id           frame of the model's world (default "model_world")
+//   strict_joints      reject source joints the map does not use (default true)
 //
-// Goal policy: a malformed goal is rejected at once (the running goal goes on); a valid
-// goal preempts the running one, whose result (the best admissible trajectory so far)
-// comes back as preempted; a cancel stops the optimizer within one integrator step.
+// Goal policy: a malformed goal is rejected at once (nothing else changes). With
+// "queue" a valid goal waits its turn: goals run in arrival order, `workers` at a time;
+// a queued goal's feedback says "queued" and its place, and a goal beyond
+// max_queued_goals waiting ones is rejected, naming the limit. With "preempt" (one
+// user driving the server interactively) a valid goal replaces every waiting goal and
+// stops every running one, whose result (the best admissible trajectory so far) comes
+// back preempted. A cancel ends a waiting goal at once and stops a running one within
+// one integrator step.
 #pragma once
 
 #include <actionlib/server/action_server.h>
@@ -25,12 +36,14 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "marionette_morph/MorphAction.h"
 #include "marionette_morph/io/morph_job.hpp"
@@ -43,9 +56,9 @@ class MorphServer {
   using GoalHandle = ActionServer::GoalHandle;
 
   /// Reads the parameters (throws MorphError on a bad configuration), starts the
-  /// worker thread and the action server.
+  /// worker threads and the action server.
   explicit MorphServer(const ros::NodeHandle& private_nh);
-  /// Stops the running optimization and joins the worker.
+  /// Stops the running optimizations, answers the waiting goals and joins the workers.
   ~MorphServer();
   MorphServer(const MorphServer&) = delete;
   MorphServer& operator=(const MorphServer&) = delete;
@@ -59,29 +72,45 @@ class MorphServer {
     MorphProblem problem;
     Skeleton source_skeleton;  ///< the goal's (no frames: draw the marionette at the desired pose)
   };
+  /// One worker thread and the goal it runs.
+  struct Worker {
+    std::thread thread;
+    std::optional<GoalHandle> goal;  ///< being optimized (guarded by mutex_)
+    std::string stop_reason;         ///< why stop was set (guarded by mutex_)
+    std::atomic<bool> stop{false};   ///< the optimizer's cancel flag
+  };
+  enum class GoalPolicy { kQueue, kPreempt };
 
+  void readLimits();
   void onGoal(GoalHandle goal);
   void onCancel(GoalHandle goal);
   /// Builds the job of a goal; throws MorphError naming the fault.
   Job validate(GoalHandle goal) const;
-  void workerLoop();
-  void run(Job& job);
+  void workerLoop(Worker& worker);
+  void run(Job& job, Worker& worker);
+  /// The waiting goals and their places (1: next), to tell them after the queue moved.
+  std::vector<std::pair<GoalHandle, int>> queuePlaces() const;
 
   ros::NodeHandle nh_;
   std::map<std::string, MorphConfig> configs_;
   double max_horizon_ = 120.0;
+  int max_source_points_ = 100000;
+  double max_wall_time_ = 600.0;
+  GoalPolicy policy_ = GoalPolicy::kQueue;
+  int max_queued_goals_ = 16;
+  int worker_count_ = 1;
   std::string frame_id_ = "model_world";
   bool strict_joints_ = true;
   ros::Publisher trajectory_pub_, strings_pub_, skeleton_pub_;
 
-  std::mutex mutex_;                 // guards pending_, active_, stop_reason_, shutdown_
+  // Lock order: actionlib calls onGoal and onCancel holding its own lock, and they take
+  // mutex_; so a worker never calls into actionlib (a goal handle's set*, feedback)
+  // while it holds mutex_.
+  mutable std::mutex mutex_;  // guards queue_, shutdown_, and each worker's goal and stop_reason
   std::condition_variable wake_;
-  std::optional<Job> pending_;       // accepted, waiting for the worker
-  std::optional<GoalHandle> active_;  // being optimized
-  std::string stop_reason_;
+  std::deque<std::unique_ptr<Job>> queue_;  // accepted, waiting for a worker, in arrival order
   bool shutdown_ = false;
-  std::atomic<bool> stop_{false};    // the optimizer's cancel flag
-  std::thread worker_;
+  std::vector<std::unique_ptr<Worker>> workers_;
   std::unique_ptr<ActionServer> server_;  // last: its callbacks use everything above
 };
 
