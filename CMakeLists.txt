@@ -106,6 +106,7 @@ add_library(marionette_morph_ros STATIC
   src/ros/conversions.cpp
   src/ros/performance.cpp
   src/ros/morph_server.cpp
+  src/ros/master_reconnect.cpp
   src/ros/marionette_controller.cpp
 )
 target_include_directories(marionette_morph_ros PUBLIC include ${catkin_INCLUDE_DIRS})
@@ -122,6 +123,18 @@ target_link_libraries(morph_client marionette_morph_ros)
 # Offline command-line tool (scripts/morph runs it).
 add_executable(morph tools/morph_cli.cpp)
 target_link_libraries(morph marionette_morph_core)
+
+# libFuzzer harnesses (scripts/fuzz: clang, with the sanitizers of MARIONETTE_MORPH_SANITIZE).
+option(MARIONETTE_MORPH_FUZZ "Build the libFuzzer harnesses fuzz_<name> (clang only)" OFF)
+if(MARIONETTE_MORPH_FUZZ)
+  foreach(harness bvh csv modelYaml urdf config options goalMessage goalFields)
+    add_executable(fuzz_${harness} test/fuzz/fuzz_main.cpp test/fuzz/harnesses.cpp)
+    target_compile_definitions(fuzz_${harness} PRIVATE MARIONETTE_MORPH_FUZZ_HARNESS=${harness})
+    target_compile_options(fuzz_${harness} PRIVATE -fsanitize=fuzzer)
+    target_link_options(fuzz_${harness} PRIVATE -fsanitize=fuzzer)
+    target_link_libraries(fuzz_${harness} marionette_morph_ros)
+  endforeach()
+endif()
 
 # Benchmark program (not a test): benchmark/README in the top README.
 find_package(benchmark QUIET)
@@ -164,6 +177,18 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_bvh_map marionette_morph_core gtest_main)
   catkin_add_gtest(test_conversions test/test_conversions.cpp)
   target_link_libraries(test_conversions marionette_morph_ros gtest_main)
+  # The fuzzers' kept inputs, through the same harnesses (scripts/fuzz runs libFuzzer).
+  catkin_add_gtest(test_fuzz_regressions test/test_fuzz_regressions.cpp test/fuzz/harnesses.cpp)
+  target_link_libraries(test_fuzz_regressions marionette_morph_ros gtest_main)
+  target_include_directories(test_fuzz_regressions PRIVATE test)
+  # Faults survived (a gtest that starts and restarts its own roscore and the nodes).
+  catkin_add_gtest(test_faults test/ros/test_faults.cpp)
+  target_link_libraries(test_faults marionette_morph_ros)
+  add_dependencies(test_faults morph_server marionette_controller morph_client)
+  target_compile_definitions(test_faults PRIVATE
+    MORPH_SERVER_EXECUTABLE="$<TARGET_FILE:morph_server>"
+    MARIONETTE_CONTROLLER_EXECUTABLE="$<TARGET_FILE:marionette_controller>"
+    MORPH_CLIENT_EXECUTABLE="$<TARGET_FILE:morph_client>")
 
   # rostests: real roscore, real nodes, real actionlib clients.
   find_package(rostest REQUIRED)

@@ -6,9 +6,11 @@
 #include <yaml-cpp/yaml.h>
 
 #include <functional>
+#include <limits>
 #include <random>
 #include <thread>
 
+#include "marionette_morph/core/paper_arm.hpp"
 #include "marionette_morph/pronto/lq_solvers.hpp"
 #include "marionette_morph/pronto/projection.hpp"
 #include "marionette_morph/pronto/solver.hpp"
@@ -1099,6 +1101,46 @@ TEST(Solver, AWallTimeBudgetStopsTheSolveWithTheBestIterateSoFar) {
   std::atomic<bool> cancel{true};
   options.max_wall_time = 100.0;
   EXPECT_EQ(ProntoSolver(w.problem, options).solve(w.initial, {}, &cancel).status, SolverStatus::kCancelled);
+}
+
+TEST(Solver, DynamicsThatCannotBeEvaluatedEndTheSolveWithANamedFailureNotACrash) {
+  // A user's absurd masses: the dynamics' KKT system is singular in double precision
+  // at the first iterate already.
+  for (double mass : {1e300, 1.7e308}) {
+    WavingMorph w;
+    PaperArmParameters p;
+    p.upper_mass = mass;
+    w.config.model = std::make_shared<const Model>(paperArmDescription(p));
+    const MorphProblem problem = buildMorphProblem(w.config, w.motion);
+    SolverResult r;
+    ASSERT_NO_THROW(r = ProntoSolver(problem, w.config.options).solve(w.initial)) << mass;
+    EXPECT_EQ(r.status, SolverStatus::kFailed) << mass;
+    EXPECT_NE(r.message.find("the solve failed after 0 iterations"), std::string::npos) << r.message;
+    EXPECT_NE(r.message.find("singular"), std::string::npos) << r.message;
+  }
+  // Not finite: refused with the model.
+  PaperArmParameters p;
+  p.upper_mass = std::numeric_limits<double>::quiet_NaN();
+  try {
+    Model model(paperArmDescription(p));
+    ADD_FAILURE() << "a NaN mass was accepted";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("mass must be a finite number"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Solver, AnythingThatThrowsMidSolveEndsItFailedWithTheBestIterateSoFar) {
+  WavingMorph w;
+  const SolverResult r = ProntoSolver(w.problem, w.config.options).solve(w.initial, [](const IterationReport& report) {
+    if (report.iteration == 3) throw std::runtime_error("the callback gave up");
+  });
+  EXPECT_EQ(r.status, SolverStatus::kFailed);
+  EXPECT_NE(r.message.find("the callback gave up"), std::string::npos) << r.message;
+  EXPECT_NE(r.message.find("best admissible iterate so far"), std::string::npos) << r.message;
+  ASSERT_FALSE(r.trajectory.x.empty());
+  EXPECT_GE(r.iterations, 3);
+  EXPECT_LT(r.cost, r.history.front().cost);
+  EXPECT_LT(sampleResult(w.problem, r.trajectory).max_loop_residual, 1e-9);
 }
 
 TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {

@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
+#include <cmath>
 #include <set>
 
 #include "residual.hpp"
@@ -29,7 +30,11 @@ Model::Model(ModelDescription description) : description_(std::move(description)
     const BodyDescription& b = description_.bodies[i];
     if (b.parent >= static_cast<int>(i) || b.parent < -1)
       throw MorphError(where + "body '" + b.name + "' must come after its parent");
-    if (b.mass < 0.0) throw MorphError(where + "body '" + b.name + "' has negative mass");
+    if (!(b.mass >= 0.0) || !std::isfinite(b.mass))
+      throw MorphError(where + "body '" + b.name + "': mass must be a finite number >= 0 kg");
+    if (!b.inertia.allFinite() || !b.com.allFinite() || !b.joint_origin.allFinite() ||
+        !b.joint_rotation.allFinite() || !b.joint_axis.allFinite() || !std::isfinite(b.damping))
+      throw MorphError(where + "body '" + b.name + "': a non-finite value in its joint, inertia or centre of mass");
     if (b.joint_type != JointType::kFixed && std::abs(b.joint_axis.norm() - 1.0) > 1e-9)
       throw MorphError(where + "joint axis of body '" + b.name + "' is not a unit vector");
     body_names.push_back(b.name);
@@ -172,8 +177,9 @@ void solveAccelerations(const Model& model, ModelData& data, const Vector& x, co
   const double pivot_ratio = factorized ? pivots.minCoeff() / pivots.maxCoeff() : 0.0;
   if (!(pivot_ratio > 1e-12) || (pivot_ratio < 1e-6 && !(Eigen::PartialPivLU<Matrix>(data.kkt).rcond() > 1e-13))) {
     throw MorphError("model '" + model.name() +
-                     "': the string constraints are singular at this configuration (a string "
-                     "cannot act on the joints, e.g. a straight arm under a vertical string)");
+                     "': the dynamics' equations are singular at this configuration: the string constraints (a "
+                     "string that cannot act on the joints, e.g. a straight arm under a vertical string), or masses "
+                     "and inertias of scales too far apart for double precision");
   }
   data.acc_mult = -r0;
   data.kkt_lu.solveInPlace(data.acc_mult);

@@ -28,8 +28,13 @@ std::vector<std::string> splitFields(const std::string& line) {
 }  // namespace
 
 SourceMotion readSourceCsv(const std::string& path, const InputLimits& limits) {
-  std::istringstream in(readTextFile(path, "the source file", limits.max_file_bytes,
-                                     "--max-file-mb of morph and morph_client, InputLimits::max_file_bytes"));
+  return parseSourceCsv(readTextFile(path, "the source file", limits.max_file_bytes,
+                                     "--max-file-mb of morph and morph_client, InputLimits::max_file_bytes"),
+                        path, limits);
+}
+
+SourceMotion parseSourceCsv(const std::string& text, const std::string& path, const InputLimits& limits) {
+  std::istringstream in(text);
   SourceMotion motion;
   motion.origin = path;
   std::string line;

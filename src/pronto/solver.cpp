@@ -113,7 +113,25 @@ class SolveRun {
     resolved_floor_ = costResolution(resolved_tolerance_);
   }
 
+  /// The iterations (run()); anything that throws on the way (dynamics that cannot be
+  /// evaluated along an iterate, memory) ends the solve as failed with what it said and
+  /// the best admissible iterate so far, not resampled.
   SolverResult solve(const TrajectoryPair& initial) {
+    try {
+      return run(initial);
+    } catch (const std::exception& e) {
+      result_.status = SolverStatus::kFailed;
+      result_.message = std::string("the solve failed after ") + std::to_string(result_.iterations) +
+                        " iterations: " + e.what() +
+                        (result_.trajectory.x.empty() ? "" : " (the result is the best admissible iterate so far)");
+      result_.continuous_cost = result_.cost;
+      result_.wall_time_s = elapsed();
+      return std::move(result_);
+    }
+  }
+
+ private:
+  SolverResult run(const TrajectoryPair& initial) {
     if (startFrom(initial)) return std::move(result_);
     for (int iteration = 0;; ++iteration) {
       report_ = IterationReport();

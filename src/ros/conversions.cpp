@@ -277,6 +277,63 @@ Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where
   return s;
 }
 
+MorphJobInput readMorphGoal(const MorphGoal& g, const std::map<std::string, MorphConfig>& configs,
+                            const GoalLimits& limits) {
+  std::string known;
+  for (const auto& kv : configs) known += (known.empty() ? "" : ", ") + kv.first;
+  if (g.model.empty()) throw MorphError("goal.model: empty (known models: " + known + ")");
+  if (!isPlainName(g.model))
+    throw MorphError("goal.model: '" + g.model + "' is not a model name (1 to 64 letters, digits, '_' and '-'; never a path)");
+  const auto it = configs.find(g.model);
+  if (it == configs.end()) throw MorphError("goal.model: unknown model '" + g.model + "' (known models: " + known + ")");
+  if (!g.map.empty() && !isPlainName(g.map))
+    throw MorphError("goal.map: '" + g.map + "' is not a map name (1 to 64 letters, digits, '_' and '-'; never a path)");
+  MorphJobInput job{it->second, {}, {}, {}};
+  try {
+    job.config.selectMap(g.map);
+  } catch (const MorphError& e) {
+    throw MorphError(std::string("goal.map: ") + e.what());
+  }
+  if (g.max_iterations < 0) throw MorphError("goal.max_iterations: must be >= 0 (0 = the server's limit)");
+  if (g.max_iterations > 0) job.config.options.max_iterations = g.max_iterations;
+  if (!(g.tolerance >= 0) || !std::isfinite(g.tolerance))
+    throw MorphError("goal.tolerance: must be a finite number >= 0 (0 = the server's tolerance)");
+  if (g.tolerance > 0) job.config.options.tolerance = g.tolerance;
+  if (!g.initial_guess.empty() && !isInitialGuess(g.initial_guess))
+    throw MorphError("goal.initial_guess: unknown '" + g.initial_guess +
+                     "' (\"given\", \"string_tracking\" or \"\" for the server's)");
+  if (!g.initial_guess.empty()) job.config.options.initial_guess = g.initial_guess;
+  char text[240];
+  if (!(g.max_wall_time >= 0) || !std::isfinite(g.max_wall_time))
+    throw MorphError("goal.max_wall_time: must be a finite time >= 0 (s; 0 = the server's)");
+  if (limits.max_wall_time > 0 && g.max_wall_time > limits.max_wall_time) {
+    std::snprintf(text, sizeof text, "goal.max_wall_time: %g s is beyond the server's limit of %g s (parameter %s)",
+                  g.max_wall_time, limits.max_wall_time, limits.max_wall_time_parameter.c_str());
+    throw MorphError(text);
+  }
+  // The budget: the goal's, else the server's, and never more than the model's own option.
+  double budget = g.max_wall_time > 0 ? g.max_wall_time : limits.max_wall_time;
+  const double configured = job.config.options.max_wall_time;
+  if (configured > 0 && (budget == 0 || configured < budget)) budget = configured;
+  job.config.options.max_wall_time = budget;
+  if (g.source.points.size() > static_cast<size_t>(limits.max_source_points)) {
+    std::snprintf(text, sizeof text, "goal.source.points: %zu points are beyond the limit of %d (parameter %s)",
+                  g.source.points.size(), limits.max_source_points, limits.max_source_points_parameter.c_str());
+    throw MorphError(text);
+  }
+  job.motion = readSourceMotionMsg(g.source, "goal.source");
+  if (job.motion.duration() > limits.max_horizon) {
+    std::snprintf(text, sizeof text, "goal.source: horizon %.3f s is beyond the maximum %.3f s (parameter %s)",
+                  job.motion.duration(), limits.max_horizon, limits.max_horizon_parameter.c_str());
+    throw MorphError(text);
+  }
+  validateMap(*job.config.model, job.config.map, job.motion);
+  if (limits.strict_joints) checkAllSourceJointsUsed(job.config.map, job.motion);
+  job.problem = buildMorphProblem(job.config, job.motion);
+  job.source_skeleton = readSkeletonMsg(g.source_skeleton, "goal.source_skeleton");
+  return job;
+}
+
 MorphFeedback createFeedbackMsg(const IterationReport& report) {
   MorphFeedback fb;
   fb.state = "running";

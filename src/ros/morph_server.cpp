@@ -24,22 +24,26 @@ void cancelWaiting(MorphServer::GoalHandle goal, const std::string& text) {
 }  // namespace
 
 void MorphServer::readLimits() {
-  nh_.param("max_horizon", max_horizon_, max_horizon_);
-  nh_.param("max_source_points", max_source_points_, max_source_points_);
-  nh_.param("max_wall_time", max_wall_time_, max_wall_time_);
+  GoalLimits& l = limits_;
+  nh_.param("max_horizon", l.max_horizon, l.max_horizon);
+  nh_.param("max_source_points", l.max_source_points, l.max_source_points);
+  nh_.param("max_wall_time", l.max_wall_time, l.max_wall_time);
+  nh_.param("strict_joints", l.strict_joints, l.strict_joints);
+  l.max_horizon_parameter = nh_.resolveName("max_horizon");
+  l.max_source_points_parameter = nh_.resolveName("max_source_points");
+  l.max_wall_time_parameter = nh_.resolveName("max_wall_time");
   nh_.param("max_queued_goals", max_queued_goals_, max_queued_goals_);
   nh_.param("workers", worker_count_, worker_count_);
   nh_.param("frame_id", frame_id_, frame_id_);
-  nh_.param("strict_joints", strict_joints_, strict_joints_);
   std::string policy = "queue";
   nh_.param("goal_policy", policy, policy);
   auto name = [this](const char* key) { return nh_.resolveName(key); };
   if (policy == "queue") policy_ = GoalPolicy::kQueue;
   else if (policy == "preempt") policy_ = GoalPolicy::kPreempt;
   else throw MorphError(name("goal_policy") + ": '" + policy + "' is not 'queue' or 'preempt'");
-  if (!(max_horizon_ > 0) || !std::isfinite(max_horizon_)) throw MorphError(name("max_horizon") + ": must be > 0 (s)");
-  if (max_source_points_ < 2) throw MorphError(name("max_source_points") + ": must be >= 2");
-  if (!(max_wall_time_ >= 0) || !std::isfinite(max_wall_time_))
+  if (!(l.max_horizon > 0) || !std::isfinite(l.max_horizon)) throw MorphError(name("max_horizon") + ": must be > 0 (s)");
+  if (l.max_source_points < 2) throw MorphError(name("max_source_points") + ": must be >= 2");
+  if (!(l.max_wall_time >= 0) || !std::isfinite(l.max_wall_time))
     throw MorphError(name("max_wall_time") + ": must be a finite time >= 0 (s; 0: no limit)");
   if (max_queued_goals_ < 0) throw MorphError(name("max_queued_goals") + ": must be >= 0");
   if (worker_count_ < 1 || worker_count_ > 64) throw MorphError(name("workers") + ": must be 1 to 64");
@@ -105,60 +109,9 @@ MorphServer::~MorphServer() {
 }
 
 MorphServer::Job MorphServer::validate(GoalHandle goal) const {
-  const MorphGoal& g = *goal.getGoal();
-  std::string known;
-  for (const auto& kv : configs_) known += (known.empty() ? "" : ", ") + kv.first;
-  if (g.model.empty()) throw MorphError("goal.model: empty (known models: " + known + ")");
-  if (!isPlainName(g.model))
-    throw MorphError("goal.model: '" + g.model + "' is not a model name (1 to 64 letters, digits, '_' and '-'; never a path)");
-  const auto it = configs_.find(g.model);
-  if (it == configs_.end()) throw MorphError("goal.model: unknown model '" + g.model + "' (known models: " + known + ")");
-  if (!g.map.empty() && !isPlainName(g.map))
-    throw MorphError("goal.map: '" + g.map + "' is not a map name (1 to 64 letters, digits, '_' and '-'; never a path)");
-  Job job{goal, it->second, {}, {}, {}};
-  try {
-    job.config.selectMap(g.map);
-  } catch (const MorphError& e) {
-    throw MorphError(std::string("goal.map: ") + e.what());
-  }
-  if (g.max_iterations < 0) throw MorphError("goal.max_iterations: must be >= 0 (0 = the server's limit)");
-  if (g.max_iterations > 0) job.config.options.max_iterations = g.max_iterations;
-  if (!(g.tolerance >= 0) || !std::isfinite(g.tolerance))
-    throw MorphError("goal.tolerance: must be a finite number >= 0 (0 = the server's tolerance)");
-  if (g.tolerance > 0) job.config.options.tolerance = g.tolerance;
-  if (!g.initial_guess.empty() && !isInitialGuess(g.initial_guess))
-    throw MorphError("goal.initial_guess: unknown '" + g.initial_guess +
-                     "' (\"given\", \"string_tracking\" or \"\" for the server's)");
-  if (!g.initial_guess.empty()) job.config.options.initial_guess = g.initial_guess;
-  char text[240];
-  if (!(g.max_wall_time >= 0) || !std::isfinite(g.max_wall_time))
-    throw MorphError("goal.max_wall_time: must be a finite time >= 0 (s; 0 = the server's)");
-  if (max_wall_time_ > 0 && g.max_wall_time > max_wall_time_) {
-    std::snprintf(text, sizeof text, "goal.max_wall_time: %g s is beyond the server's limit of %g s (parameter %s)",
-                  g.max_wall_time, max_wall_time_, nh_.resolveName("max_wall_time").c_str());
-    throw MorphError(text);
-  }
-  // The budget: the goal's, else the server's, and never more than the model's own option.
-  double budget = g.max_wall_time > 0 ? g.max_wall_time : max_wall_time_;
-  const double configured = job.config.options.max_wall_time;
-  if (configured > 0 && (budget == 0 || configured < budget)) budget = configured;
-  job.config.options.max_wall_time = budget;
-  if (g.source.points.size() > static_cast<size_t>(max_source_points_)) {
-    std::snprintf(text, sizeof text, "goal.source.points: %zu points are beyond the limit of %d (parameter %s)",
-                  g.source.points.size(), max_source_points_, nh_.resolveName("max_source_points").c_str());
-    throw MorphError(text);
-  }
-  job.motion = readSourceMotionMsg(g.source, "goal.source");
-  if (job.motion.duration() > max_horizon_) {
-    std::snprintf(text, sizeof text, "goal.source: horizon %.3f s is beyond the maximum %.3f s (parameter %s)",
-                  job.motion.duration(), max_horizon_, nh_.resolveName("max_horizon").c_str());
-    throw MorphError(text);
-  }
-  validateMap(*job.config.model, job.config.map, job.motion);
-  if (strict_joints_) checkAllSourceJointsUsed(job.config.map, job.motion);
-  job.problem = buildMorphProblem(job.config, job.motion);
-  job.source_skeleton = readSkeletonMsg(g.source_skeleton, "goal.source_skeleton");
-  return job;
+  MorphJobInput input = readMorphGoal(*goal.getGoal(), configs_, limits_);
+  return Job{goal, std::move(input.config), std::move(input.motion), std::move(input.problem),
+             std::move(input.source_skeleton)};
 }
 
 std::vector<std::pair<MorphServer::GoalHandle, int>> MorphServer::queuePlaces() const {

@@ -58,13 +58,27 @@ inline bool waitFor(const std::function<bool()>& done, double timeout) {
 /// A child process (argv[0] is a path), interrupted (SIGINT) and reaped on request.
 class ChildProcess {
  public:
-  explicit ChildProcess(const std::vector<std::string>& argv) {
+  /// With `own_group` the process leads a process group of its own, and the signals
+  /// below go to the whole group (roscore: roslaunch and the rosmaster it starts).
+  explicit ChildProcess(const std::vector<std::string>& argv, bool own_group = false) : group_(own_group) {
     std::vector<char*> args;
     for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
     args.push_back(nullptr);
-    if (posix_spawn(&pid_, args[0], nullptr, nullptr, args.data(), environ) != 0) pid_ = -1;
+    posix_spawnattr_t attributes;
+    posix_spawnattr_init(&attributes);
+    if (own_group) {
+      posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP);
+      posix_spawnattr_setpgroup(&attributes, 0);
+    }
+    if (posix_spawn(&pid_, args[0], nullptr, &attributes, args.data(), environ) != 0) pid_ = -1;
+    posix_spawnattr_destroy(&attributes);
   }
   ~ChildProcess() { stop(); }
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+  ChildProcess(ChildProcess&& other) noexcept : pid_(other.pid_), status_(other.status_), group_(other.group_) {
+    other.pid_ = -1;
+  }
   bool running() const { return pid_ > 0; }
   /// Waits up to `timeout` s for the process to exit by itself; its status in *status.
   bool waitExit(double timeout, int* status = nullptr) {
@@ -74,22 +88,32 @@ class ChildProcess {
     if (status) *status = status_;
     return true;
   }
+  /// SIGKILL (kill -9: no clean-up, as a crash or the OOM killer), and reaped.
+  void killHard() {
+    if (pid_ <= 0) return;
+    signal(SIGKILL);
+    ::waitpid(pid_, &status_, 0);
+    pid_ = -1;
+  }
   /// SIGINT, then waits up to `timeout` s before SIGKILL. Returns the exit status.
   int stop(double timeout = 10.0) {
     if (pid_ <= 0) return status_;
-    ::kill(pid_, SIGINT);
+    signal(SIGINT);
     const bool exited = waitFor([this] { return ::waitpid(pid_, &status_, WNOHANG) == pid_; }, timeout);
     if (!exited) {
-      ::kill(pid_, SIGKILL);
+      signal(SIGKILL);
       ::waitpid(pid_, &status_, 0);
     }
+    if (group_) ::kill(-pid_, SIGKILL);  // what the leader left behind
     pid_ = -1;
     return status_;
   }
 
  private:
+  void signal(int number) { ::kill(group_ ? -pid_ : pid_, number); }
   pid_t pid_ = -1;
   int status_ = -1;
+  bool group_ = false;
 };
 
 /// Nodes subscribed to `topic`, from the master's system state.

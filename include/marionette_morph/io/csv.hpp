@@ -12,5 +12,7 @@ namespace marionette_morph {
 
 /// A file beyond `limits` (size, samples, columns) is refused, naming the limit.
 SourceMotion readSourceCsv(const std::string& path, const InputLimits& limits = InputLimits());
+/// The same from text; `origin` names it in messages.
+SourceMotion parseSourceCsv(const std::string& text, const std::string& origin, const InputLimits& limits = InputLimits());
 
 }  // namespace marionette_morph

@@ -8,6 +8,7 @@
 #include <sensor_msgs/JointState.h>
 #include <trajectory_msgs/JointTrajectory.h>
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -56,6 +57,32 @@ SkeletonTrajectory createSkeletonTrajectoryMsg(const Skeleton& skeleton, const r
 /// the field: odd segment list, an index past the points, a frame whose point count
 /// differs from point_names, times not strictly increasing, NaN or Inf.
 Skeleton readSkeletonMsg(const SkeletonTrajectory& msg, const std::string& where);
+
+/// What a morph server accepts in a goal, and the parameters that set each bound
+/// (named in the refusals).
+struct GoalLimits {
+  double max_horizon = 120.0;     ///< s
+  int max_source_points = 100000;
+  double max_wall_time = 600.0;   ///< s; 0: none
+  bool strict_joints = true;      ///< refuse source joints the map does not read
+  std::string max_horizon_parameter = "max_horizon";
+  std::string max_source_points_parameter = "max_source_points";
+  std::string max_wall_time_parameter = "max_wall_time";
+};
+
+/// A goal read and checked, ready for the optimizer.
+struct MorphJobInput {
+  MorphConfig config;   ///< the model's, with the goal's map and overrides
+  SourceMotion motion;
+  MorphProblem problem;
+  Skeleton source_skeleton;  ///< the goal's (no frames: none given)
+};
+
+/// Reads a Morph goal against the served models and the limits. Throws MorphError
+/// naming the field at fault ("goal.model: ...", "goal.source.points[5]...", a limit
+/// and its parameter); never reads a file a goal names (models and maps are names).
+MorphJobInput readMorphGoal(const MorphGoal& goal, const std::map<std::string, MorphConfig>& configs,
+                            const GoalLimits& limits);
 
 /// Feedback of a running goal: one optimizer iteration (state "running").
 MorphFeedback createFeedbackMsg(const IterationReport& report);

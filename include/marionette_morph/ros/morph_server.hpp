@@ -47,6 +47,7 @@
 
 #include "marionette_morph/MorphAction.h"
 #include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/ros/conversions.hpp"
 
 namespace marionette_morph {
 
@@ -93,14 +94,11 @@ class MorphServer {
 
   ros::NodeHandle nh_;
   std::map<std::string, MorphConfig> configs_;
-  double max_horizon_ = 120.0;
-  int max_source_points_ = 100000;
-  double max_wall_time_ = 600.0;
+  GoalLimits limits_;
   GoalPolicy policy_ = GoalPolicy::kQueue;
   int max_queued_goals_ = 16;
   int worker_count_ = 1;
   std::string frame_id_ = "model_world";
-  bool strict_joints_ = true;
   ros::Publisher trajectory_pub_, strings_pub_, skeleton_pub_;
 
   // Lock order: actionlib calls onGoal and onCancel holding its own lock, and they take
