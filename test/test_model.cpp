@@ -363,6 +363,12 @@ TEST(ModelFile, BadFilesNameTheirFault) {
             std::string::npos);
   EXPECT_NE(errorOf(rel + "world_link: model_world\n" + string_ok + "rest: {nominal: {knee: 1}}\n").find("rest.nominal: 'knee'"),
             std::string::npos);
+  // Found by fuzzing: a world link below every joint left no moving joint (and the rest
+  // pose search then read an empty matrix).
+  const std::string below = "name: t\nurdf: ../.." + urdf +
+                            "\nworld_link: lower_arm\nkinematic_variables: [string_x, string_length]\n"
+                            "strings: [{name: s, hook: {link: hand}, anchor: [string_x, 0.45, 0], length: string_length}]\n";
+  EXPECT_NE(errorOf(below).find("no joint moves below world_link 'lower_arm'"), std::string::npos) << errorOf(below);
 }
 
 

@@ -940,6 +940,19 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
   }
 }
 
+TEST(Options, AKeyThatIsNotANameIsRefusedNamingWhere) {
+  // Found by fuzzing: a mapping as a key ("? {a: 1} : 2") escaped as yaml-cpp's conversion error.
+  SolverOptions o;
+  for (const char* bad : {"? {a: 1}\n: 2\n", "state_integration: {? [1, 2] : 3}\n"}) {
+    try {
+      applyOptions(YAML::Load(bad), o, "test.yaml");
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const MorphError& e) {
+      EXPECT_NE(std::string(e.what()).find("a key that is not a name"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST_F(WavingResult, StringTrackingStartsNearerTheOptimumAndReachesTheSameOne) {
   // The rest start (the benchmark's) against the strings playing the map's motion:
   // measured 12 against 7 iterations, the same optimum to 1.2e-6 or better (relative, on the builds measured).

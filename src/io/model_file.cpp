@@ -127,6 +127,9 @@ ModelDescription loadModelDescription(const std::string& yaml_path) {
     }
     // The model checks names and topology; then the rest pose.
     const Model nominal_model(d);
+    if (nominal_model.numDynamic() == 0)
+      throw MorphError(where + ": no joint moves below world_link '" + world_link +
+                       "' (a marionette needs at least one revolute or prismatic joint that is not a kinematic variable)");
     Vector q = Vector::Zero(nominal_model.numConfiguration());
     const YAML::Node rest = root["rest"];
     if (rest && rest["nominal"])

@@ -27,6 +27,7 @@ void applyMap(const YAML::Node& node, const std::map<std::string, std::function<
               const std::string& where) {
   if (!node.IsMap()) throw MorphError(where + ": expected a mapping");
   for (const auto& kv : node) {
+    if (!kv.first.IsScalar()) throw MorphError(where + ": a key that is not a name (a list or a mapping)");
     const std::string key = kv.first.as<std::string>();
     const auto it = fields.find(key);
     if (it == fields.end()) throw MorphError(where + ": unknown option '" + key + "'");

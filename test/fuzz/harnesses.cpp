@@ -10,7 +10,6 @@
 #include <cstring>
 #include <fstream>
 #include <map>
-#include <new>
 #include <sstream>
 
 #include "marionette_morph/MorphAction.h"
@@ -96,6 +95,55 @@ class Bytes {
  private:
   const std::uint8_t* data_;
   std::size_t size_, pos_ = 0;
+};
+
+/// Whether every array and string length in a serialized Morph goal fits in the bytes
+/// that follow it (the goal's wire layout, in the order of Morph.action). roscpp sizes
+/// each array by its length field before it reads the elements and finds the message
+/// short: a message of a few bytes can make it allocate gigabytes before it refuses
+/// it (ROS 1's transport; see the README's trust model). Such inputs are left out here,
+/// so that the fuzzer spends its time on goals that roscpp can deliver.
+class WireScan {
+ public:
+  WireScan(const std::uint8_t* data, std::size_t size) : left_(size), data_(data) {}
+  bool goal() {
+    return text() && header() && array(4, [&] { return text(); }) && array(24, [&] { return point(); }) && text() &&
+           skip(4 + 8) && text() && header() && array(4, [&] { return text(); }) && array(4, [&] { return skip(4); }) &&
+           array(12, [&] { return skip(8) && array(24, [&] { return skip(24); }); }) && skip(8);
+  }
+
+ private:
+  bool skip(std::size_t n) {
+    if (n > left_) return false;
+    left_ -= n;
+    data_ += n;
+    return true;
+  }
+  bool length(std::uint32_t& n) {
+    if (left_ < 4) return false;
+    n = static_cast<std::uint32_t>(data_[0]) | static_cast<std::uint32_t>(data_[1]) << 8 |
+        static_cast<std::uint32_t>(data_[2]) << 16 | static_cast<std::uint32_t>(data_[3]) << 24;
+    return skip(4);
+  }
+  bool text() {
+    std::uint32_t n = 0;
+    return length(n) && skip(n);
+  }
+  bool header() { return skip(12) && text(); }
+  /// An array of elements of at least `least` bytes each, each read by `element`.
+  template <class Element>
+  bool array(std::size_t least, Element element) {
+    std::uint32_t n = 0;
+    if (!length(n) || static_cast<std::uint64_t>(n) * least > left_) return false;
+    for (std::uint32_t i = 0; i < n; ++i)
+      if (!element()) return false;
+    return true;
+  }
+  bool numbers() { return array(8, [&] { return skip(8); }); }
+  bool point() { return numbers() && numbers() && numbers() && numbers() && skip(8); }
+
+  std::size_t left_;
+  const std::uint8_t* data_;
 };
 
 /// The models a server serves (read once).
@@ -196,14 +244,13 @@ int options(const std::uint8_t* data, std::size_t size) {
 }
 
 int goalMessage(const std::uint8_t* data, std::size_t size) {
+  if (!WireScan(data, size).goal()) return 0;
   MorphGoal goal;
   try {
     ros::serialization::IStream stream(const_cast<std::uint8_t*>(data), static_cast<std::uint32_t>(size));
     ros::serialization::deserialize(stream, goal);
   } catch (const ros::Exception&) {
     return 0;  // roscpp refuses it before any subscriber callback
-  } catch (const std::bad_alloc&) {
-    return 0;  // roscpp sizes arrays by their length field before reading them
   }
   return checkGoal(goal);
 }
