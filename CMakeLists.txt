@@ -36,6 +36,13 @@ if(MARIONETTE_MORPH_SANITIZE)
   add_link_options(-fsanitize=${MARIONETTE_MORPH_SANITIZE})
   message(STATUS "marionette_morph: built with -fsanitize=${MARIONETTE_MORPH_SANITIZE}")
 endif()
+# libFuzzer harnesses (scripts/fuzz; clang only): the whole package is compiled with the
+# fuzzer's coverage instrumentation, so that it is the readers' branches, not only the
+# harnesses', that guide the fuzzer.
+option(MARIONETTE_MORPH_FUZZ "Build the libFuzzer harnesses fuzz_<name> (clang only)" OFF)
+if(MARIONETTE_MORPH_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 set(ROS_COMPONENTS roscpp actionlib actionlib_msgs std_msgs std_srvs geometry_msgs sensor_msgs
   trajectory_msgs visualization_msgs tf2_ros rosbag)
@@ -124,15 +131,15 @@ target_link_libraries(morph_client marionette_morph_ros)
 add_executable(morph tools/morph_cli.cpp)
 target_link_libraries(morph marionette_morph_core)
 
-# libFuzzer harnesses (scripts/fuzz: clang, with the sanitizers of MARIONETTE_MORPH_SANITIZE).
-option(MARIONETTE_MORPH_FUZZ "Build the libFuzzer harnesses fuzz_<name> (clang only)" OFF)
+# The harnesses' executables (scripts/fuzz: clang, with the sanitizers of MARIONETTE_MORPH_SANITIZE).
 if(MARIONETTE_MORPH_FUZZ)
+  add_library(marionette_morph_fuzz_harnesses STATIC test/fuzz/harnesses.cpp)
+  target_link_libraries(marionette_morph_fuzz_harnesses PUBLIC marionette_morph_ros)
   foreach(harness bvh csv modelYaml urdf config options goalMessage goalFields)
-    add_executable(fuzz_${harness} test/fuzz/fuzz_main.cpp test/fuzz/harnesses.cpp)
+    add_executable(fuzz_${harness} test/fuzz/fuzz_main.cpp)
     target_compile_definitions(fuzz_${harness} PRIVATE MARIONETTE_MORPH_FUZZ_HARNESS=${harness})
-    target_compile_options(fuzz_${harness} PRIVATE -fsanitize=fuzzer)
     target_link_options(fuzz_${harness} PRIVATE -fsanitize=fuzzer)
-    target_link_libraries(fuzz_${harness} marionette_morph_ros)
+    target_link_libraries(fuzz_${harness} marionette_morph_fuzz_harnesses)
   endforeach()
 endif()
 

@@ -81,8 +81,7 @@ int main(int argc, char** argv) {
       return v;
     };
     SourceReadOptions read_options{seconds("start"), seconds("duration"), args.keep_leading_pose};
-    for (const char* option : kLimitOptions)
-      if (const std::string value = get(args, option + 2); !value.empty()) applyLimitOption(read_options, option + 2, value);
+    applyLimitOptions(read_options, args.values);
     const SourceRecording recording = readSource(get(args, "source"), config_path, read_options);
     if (!args.quiet)
       for (const std::string& note : recording.notes) std::fprintf(stderr, "morph: note: %s\n", note.c_str());

@@ -219,8 +219,7 @@ int main(int argc, char** argv) {
     if (endsWith(source, ".bag")) recording.motion = readSourceBag(source, args.get("topic"));
     else {
       SourceReadOptions read_options{start, duration, args.keep_leading_pose};
-      for (const char* option : kLimitOptions)
-        if (const std::string value = args.get(option + 2); !value.empty()) applyLimitOption(read_options, option + 2, value);
+      applyLimitOptions(read_options, args.values);
       recording = readSource(source, defaultConfigPath(goal.model), read_options);
     }
     if (!args.quiet)

@@ -286,9 +286,7 @@ void bvhWindow(const BvhMotion& motion, double start, double duration, int& firs
   if (first >= motion.numFrames()) throw MorphError(motion.origin + ": --start " + std::to_string(start) + " s is past the end");
   last = std::min(last, motion.numFrames() - 1);
 }
-}  // namespace
 
-namespace {
 void checkHorizon(const std::string& path, const SourceMotion& motion, const SourceReadOptions& options) {
   if (options.max_horizon > 0 && motion.duration() > options.max_horizon) {
     char text[200];
@@ -299,7 +297,6 @@ void checkHorizon(const std::string& path, const SourceMotion& motion, const Sou
     throw MorphError(path + text);
   }
 }
-}  // namespace
 
 void applyLimitOption(SourceReadOptions& options, const std::string& key, const std::string& value) {
   char* end = nullptr;
@@ -307,7 +304,8 @@ void applyLimitOption(SourceReadOptions& options, const std::string& key, const 
   if (value.empty() || *end != '\0' || !(v > 0) || !std::isfinite(v))
     throw MorphError("--" + key + ": '" + value + "' is not a number > 0");
   auto count = [&](double limit) {
-    if (v != std::floor(v) || v > limit) throw MorphError("--" + key + ": '" + value + "' is not a whole number up to " + std::to_string(static_cast<long>(limit)));
+    if (v != std::floor(v) || v > limit)
+      throw MorphError("--" + key + ": '" + value + "' is not a whole number up to " + std::to_string(static_cast<long>(limit)));
   };
   if (key == "max-file-mb") {
     if (v > 1e6) throw MorphError("--" + key + ": '" + value + "' MB is more than this machine can read");
@@ -318,10 +316,16 @@ void applyLimitOption(SourceReadOptions& options, const std::string& key, const 
   } else if (key == "max-channels") {
     count(1e9);
     options.limits.max_channels = static_cast<int>(v);
-  } else if (key == "max-horizon") {
-    options.max_horizon = v;
   } else {
-    throw MorphError("--" + key + ": not a limit option");
+    options.max_horizon = v;  // max-horizon
+  }
+}
+}  // namespace
+
+void applyLimitOptions(SourceReadOptions& options, const std::map<std::string, std::string>& values) {
+  for (const char* option : kLimitOptions) {
+    const auto it = values.find(option + 2);
+    if (it != values.end()) applyLimitOption(options, it->first, it->second);
   }
 }
 

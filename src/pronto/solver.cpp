@@ -175,8 +175,10 @@ class SolveRun {
     phase_start_ = now;
     return s;
   }
+  /// The caller asked for a cancel.
+  bool cancelRequested() const { return cancel_ && cancel_->load(); }
   /// A cancel was asked for, or the wall-time budget (SolverOptions::max_wall_time) is spent.
-  bool cancelled() const { return (cancel_ && cancel_->load()) || integrator_.pastDeadline(); }
+  bool cancelled() const { return cancelRequested() || integrator_.pastDeadline(); }
   /// The cost of a state error of `absolute_tolerance` in every component, over the
   /// horizon and at its end: the least cost an integration at that tolerance resolves.
   /// (e' (H / 2) e for e of that size in every component is absolute_tolerance^2 tr(H) / 2,
@@ -304,7 +306,7 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
   result_.status = status;
   result_.message = message;
   // Integrations stop at the deadline as if cancelled: said as what it is.
-  if (status == SolverStatus::kCancelled && !(cancel_ && cancel_->load()) && integrator_.pastDeadline()) {
+  if (status == SolverStatus::kCancelled && !cancelRequested() && integrator_.pastDeadline()) {
     char text[160];
     std::snprintf(text, sizeof text,
                   "stopped at the wall-time limit of %g s (max_wall_time): the best admissible iterate so far",

@@ -354,16 +354,21 @@ MorphFeedback createQueuedFeedbackMsg(int queue_position) {
   return fb;
 }
 
+int errorCodeOf(SolverStatus status) {
+  switch (status) {
+    case SolverStatus::kConverged: return MorphResult::SUCCESSFUL;
+    case SolverStatus::kIterationLimit: return MorphResult::NOT_CONVERGED;
+    case SolverStatus::kLineSearchFailed: return MorphResult::LINE_SEARCH_FAILED;
+    case SolverStatus::kCancelled: return MorphResult::PREEMPTED;
+    case SolverStatus::kFailed: return MorphResult::OPTIMIZER_FAILED;
+    case SolverStatus::kTimeLimit: return MorphResult::TIME_LIMIT;
+  }
+  return MorphResult::OPTIMIZER_FAILED;
+}
+
 MorphResult createResultMsg(const SolverResult& result, const SampledResult& samples) {
   MorphResult msg;
-  switch (result.status) {
-    case SolverStatus::kConverged: msg.error_code = MorphResult::SUCCESSFUL; break;
-    case SolverStatus::kIterationLimit: msg.error_code = MorphResult::NOT_CONVERGED; break;
-    case SolverStatus::kLineSearchFailed: msg.error_code = MorphResult::LINE_SEARCH_FAILED; break;
-    case SolverStatus::kCancelled: msg.error_code = MorphResult::PREEMPTED; break;
-    case SolverStatus::kFailed: msg.error_code = MorphResult::OPTIMIZER_FAILED; break;
-    case SolverStatus::kTimeLimit: msg.error_code = MorphResult::TIME_LIMIT; break;
-  }
+  msg.error_code = errorCodeOf(result.status);
   msg.converged = result.converged();
   msg.iterations = result.iterations;
   msg.final_cost = result.cost;

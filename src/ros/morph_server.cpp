@@ -108,12 +108,6 @@ MorphServer::~MorphServer() {
   server_.reset();
 }
 
-MorphServer::Job MorphServer::validate(GoalHandle goal) const {
-  MorphJobInput input = readMorphGoal(*goal.getGoal(), configs_, limits_);
-  return Job{goal, std::move(input.config), std::move(input.motion), std::move(input.problem),
-             std::move(input.source_skeleton)};
-}
-
 std::vector<std::pair<MorphServer::GoalHandle, int>> MorphServer::queuePlaces() const {
   std::vector<std::pair<GoalHandle, int>> places;
   for (size_t k = 0; k < queue_.size(); ++k) places.emplace_back(queue_[k]->goal, static_cast<int>(k + 1));
@@ -121,16 +115,17 @@ std::vector<std::pair<MorphServer::GoalHandle, int>> MorphServer::queuePlaces() 
 }
 
 void MorphServer::onGoal(GoalHandle goal) {
-  auto job = std::make_unique<Job>();
+  std::unique_ptr<Job> job;
   try {
-    *job = validate(goal);
+    job = std::make_unique<Job>(Job{goal, readMorphGoal(*goal.getGoal(), configs_, limits_)});
   } catch (const std::exception& e) {
     ROS_WARN("morph_server: goal rejected: %s", e.what());
     goal.setRejected(outcome(MorphResult::INVALID_GOAL, e.what()), e.what());
     return;
   }
-  const std::string accepted = "valid goal: " + std::to_string(job->motion.times.size()) + " source samples over " +
-                               std::to_string(job->motion.duration()) + " s";
+  const SourceMotion& motion = job->input.motion;
+  const std::string accepted = "valid goal: " + std::to_string(motion.times.size()) + " source samples over " +
+                               std::to_string(motion.duration()) + " s";
   std::deque<std::unique_ptr<Job>> replaced;
   {
     // Held while the goal is accepted and told its place: a worker takes it only after,
@@ -224,27 +219,26 @@ void MorphServer::workerLoop(Worker& worker) {
 
 void MorphServer::run(Job& job, Worker& worker) {
   GoalHandle& goal = job.goal;
-  const Model& model = *job.problem.model;
-  ROS_INFO("morph_server: morphing %zu samples (%.3f s) onto %s with map %s", job.motion.times.size(),
-           job.motion.duration(), model.name().c_str(), job.config.map.name.c_str());
-  ProntoSolver solver(job.problem, job.config.options);
-  const TrajectoryPair initial = constantTrajectory(job.problem.start_time, job.problem.end_time,
-                                                    job.problem.initial_state, Vector::Zero(model.numInput()));
+  MorphJobInput& input = job.input;
+  const Model& model = *input.problem.model;
+  ROS_INFO("morph_server: morphing %zu samples (%.3f s) onto %s with map %s", input.motion.times.size(),
+           input.motion.duration(), model.name().c_str(), input.config.map.name.c_str());
+  ProntoSolver solver(input.problem, input.config.options);
+  const TrajectoryPair initial = constantTrajectory(input.problem.start_time, input.problem.end_time,
+                                                    input.problem.initial_state, Vector::Zero(model.numInput()));
   SolverResult result = solver.solve(
       initial, [&goal](const IterationReport& r) { goal.publishFeedback(createFeedbackMsg(r)); }, &worker.stop);
-  result.message += unsmoothedSourceHint(job.config, result);
+  result.message += unsmoothedSourceHint(input.config, result);
   if (result.trajectory.x.empty()) {
     const std::string text = "no admissible trajectory: " + result.message;
-    const int code = result.status == SolverStatus::kCancelled   ? MorphResult::PREEMPTED
-                     : result.status == SolverStatus::kTimeLimit ? MorphResult::TIME_LIMIT
-                                                                 : MorphResult::OPTIMIZER_FAILED;
+    const int code = errorCodeOf(result.status);
     if (result.status == SolverStatus::kCancelled)
       goal.setCanceled(outcome(code, text), text);
     else
       goal.setAborted(outcome(code, text), text);
     return;
   }
-  const SampledResult samples = sampleResult(job.problem, result.trajectory);
+  const SampledResult samples = sampleResult(input.problem, result.trajectory);
   const ros::Time stamp = ros::Time::now();
   MorphResult msg = createResultMsg(result, samples);
   msg.trajectory = createAdmissibleTrajectoryMsg(model, samples, stamp, frame_id_);
@@ -252,7 +246,7 @@ void MorphServer::run(Job& job, Worker& worker) {
   msg.strings = createStringTrajectoryMsg(model, samples, stamp, frame_id_);
   const Matrix desired_configurations = samples.desired_states.leftCols(model.numConfiguration());
   msg.source_skeleton = createSkeletonTrajectoryMsg(
-      job.source_skeleton.frames.size() >= 2 ? job.source_skeleton
+      input.source_skeleton.frames.size() >= 2 ? input.source_skeleton
                                              : bodySkeleton(model, samples.times, desired_configurations),
       stamp, frame_id_);
   std::string reason;

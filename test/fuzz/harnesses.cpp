@@ -54,8 +54,19 @@ void write(const std::string& path, const std::string& content) {
   out << content;
 }
 
-/// The loaded model description as a Model (its checks), then dropped.
-void loadModel(const std::string& yaml_path) { Model model(loadModelDescription(yaml_path)); }
+/// A model's two files written to the scratch folder as the package lays them out (the
+/// YAML names ../urdf/paper_arm.urdf), both every time (the harnesses share the folder),
+/// then loaded and made a Model (its checks).
+int loadModelFiles(const std::string& model_yaml, const std::string& urdf) {
+  const std::string yaml_path = scratch() + "/config/paper_arm.model.yaml";
+  write(yaml_path, model_yaml);
+  write(scratch() + "/urdf/paper_arm.urdf", urdf);
+  try {
+    Model model(loadModelDescription(yaml_path));
+  } catch (const MorphError&) {
+  }
+  return 0;
+}
 
 /// Bytes read as the fields of a message: little-endian numbers, length-prefixed text.
 class Bytes {
@@ -192,32 +203,13 @@ int csv(const std::uint8_t* data, std::size_t size) {
 }
 
 int modelYaml(const std::uint8_t* data, std::size_t size) {
-  static const bool ready = [] {
-    write(scratch() + "/urdf/paper_arm.urdf", slurp(packageFile("urdf/paper_arm.urdf")));
-    return true;
-  }();
-  (void)ready;
-  const std::string path = scratch() + "/config/fuzz.model.yaml";
-  write(path, text(data, size));
-  try {
-    loadModel(path);
-  } catch (const MorphError&) {
-  }
-  return 0;
+  static const std::string arm_urdf = slurp(packageFile("urdf/paper_arm.urdf"));
+  return loadModelFiles(text(data, size), arm_urdf);
 }
 
 int urdf(const std::uint8_t* data, std::size_t size) {
-  static const bool ready = [] {
-    write(scratch() + "/config/paper_arm.model.yaml", slurp(packageFile("config/paper_arm.model.yaml")));
-    return true;
-  }();
-  (void)ready;
-  write(scratch() + "/urdf/paper_arm.urdf", text(data, size));
-  try {
-    loadModel(scratch() + "/config/paper_arm.model.yaml");
-  } catch (const MorphError&) {
-  }
-  return 0;
+  static const std::string arm_yaml = slurp(packageFile("config/paper_arm.model.yaml"));
+  return loadModelFiles(arm_yaml, text(data, size));
 }
 
 int config(const std::uint8_t* data, std::size_t size) {

@@ -71,9 +71,14 @@ struct StateLog {
                                                           received = ros::WallTime::now();
                                                         });
   }
-  bool playingSince(const ros::WallTime& since, double duration) {
+  /// Playing a performance of `duration`, at `before` s into it or earlier.
+  bool playing(double duration, double before = 1e9) {
     std::lock_guard<std::mutex> lock(mutex);
-    return received > since && last.state == PerformanceState::PLAYING && std::abs(last.duration - duration) < 1e-6;
+    return last.state == PerformanceState::PLAYING && std::abs(last.duration - duration) < 1e-6 && last.time < before;
+  }
+  double time() {
+    std::lock_guard<std::mutex> lock(mutex);
+    return last.time;
   }
 };
 }  // namespace
@@ -87,16 +92,16 @@ TEST(Faults, AControllerKilledDuringAPerformanceTakesItUpWhenStartedAgain) {
   action.sendGoal(wavingGoal());  // a 10 s performance
   ASSERT_TRUE(waitFor([&] { return action.getState().isDone(); }, 60.0));
   ASSERT_EQ(action.getState(), actionlib::SimpleClientGoalState::SUCCEEDED) << action.getState().getText();
-  ASSERT_TRUE(waitFor([&] { return state.playingSince(ros::WallTime(), 10.0); }, 30.0)) << "the performance did not start";
-
+  // Killed 2 s into the 10 s performance.
+  ASSERT_TRUE(waitFor([&] { return state.playing(10.0) && state.time() > 2.0; }, 30.0)) << "the performance did not start";
   first->killHard();
-  const ros::WallTime killed = ros::WallTime::now();
+  const double killed_at = state.time();
   ChildProcess second = controller();
-  // The new controller receives the latched performance and plays it from the start.
-  ASSERT_TRUE(waitFor([&] { return state.playingSince(killed, 10.0); }, 30.0))
+  // The new controller receives the latched performance and plays it from the start: a
+  // time before the one it was killed at (the killed one's last messages cannot go back).
+  ASSERT_TRUE(waitFor([&] { return state.playing(10.0, killed_at); }, 30.0))
       << "the restarted controller did not take up the performance";
-  std::lock_guard<std::mutex> lock(state.mutex);
-  EXPECT_LT(state.last.time, 5.0);
+  EXPECT_LT(state.time(), 5.0);
 }
 
 TEST(Faults, AServerKilledDuringASolveIsReportedByTheClientAndARestartedServerServes) {

@@ -28,8 +28,7 @@
 #include <vector>
 
 #include "marionette_morph/MorphAction.h"
-#include "marionette_morph/io/csv.hpp"
-#include "marionette_morph/ros/conversions.hpp"
+#include "../ros/ros_test_helpers.hpp"
 
 namespace marionette_morph {
 namespace soak {
@@ -103,22 +102,10 @@ inline ProcessFigures processFigures(int pid) {
   return f;
 }
 
-/// The waving motion's first `seconds`: a good goal that morphs in tens of ms.
-inline MorphGoal shortArmGoal(double seconds) {
-  SourceMotion motion = readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/waving-arm.csv");
-  size_t n = 0;
-  while (n < motion.times.size() && motion.times[n] <= seconds + 1e-9) ++n;
-  motion.times.resize(n);
-  motion.positions.conservativeResize(n, Eigen::NoChange);
-  MorphGoal goal;
-  goal.model = "paper_arm";
-  goal.source = createSourceTrajectoryMsg(motion);
-  return goal;
-}
-
-/// A malformed goal of kind `k` (cycled), and the start of the message its refusal names.
-inline MorphGoal malformedGoal(int k, std::string& expected) {
-  MorphGoal goal = shortArmGoal(0.5);
+/// A malformed goal of kind `k` (cycled), spoilt from a good one (at least 21 points),
+/// and the start of the message its refusal names.
+inline MorphGoal malformedGoal(int k, const MorphGoal& good, std::string& expected) {
+  MorphGoal goal = good;
   switch (k % 7) {
     case 0: goal.source.points[7].positions[1] = std::numeric_limits<double>::quiet_NaN(); expected = "goal.source.points[7].positions[1]"; break;
     case 1: goal.source.joint_names[0] = "wrist"; expected = "goal.source"; break;
@@ -136,6 +123,10 @@ inline Result run(const Settings& settings) {
   using State = actionlib::SimpleClientGoalState;
   Result result;
   result.server_pid = nodePid(settings.server_node);
+  // Good goals of 1 and 2 s of the waving motion (morphed in tens of ms), and the one the
+  // malformed ones are spoilt from: read once, copied per goal.
+  const MorphGoal one_second = rostest_helpers::wavingGoal(1.0), two_seconds = rostest_helpers::wavingGoal(2.0),
+                  half_second = rostest_helpers::wavingGoal(0.5);
   std::mutex mutex;  // guards result
   std::atomic<int> next{0};
   const int warm_at = std::max(1, static_cast<int>(settings.warm_up_fraction * settings.goals));
@@ -180,7 +171,7 @@ inline Result run(const Settings& settings) {
       const int roll = k < 8 ? (k % 4 == 0 ? 0 : k % 4 == 1 ? 12 : 17 + k % 2) : static_cast<int>(random() % 20);
       const char* kind = roll < 12 ? "good" : roll < 17 ? "malformed" : "cancel";
       std::string expected;
-      const MorphGoal goal = kind[0] == 'm' ? malformedGoal(k, expected) : shortArmGoal(roll % 2 ? 1.0 : 2.0);
+      const MorphGoal goal = kind[0] == 'm' ? malformedGoal(k, half_second, expected) : roll % 2 ? one_second : two_seconds;
       const ros::WallTime sent = ros::WallTime::now();
       client.sendGoal(goal);
       // The first answer: accepted (ACTIVE) or refused. (A cancel sent before it can

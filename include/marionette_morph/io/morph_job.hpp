@@ -3,6 +3,7 @@
 // and the conversion of the optimizer's result to fixed-rate samples.
 #pragma once
 
+#include <map>
 #include <memory>
 #include <string>
 
@@ -82,11 +83,12 @@ struct SourceReadOptions {
   double max_horizon = 600.0;
 };
 
-/// The tools' limit options (morph, morph_client): `key` one of kLimitOptions without
-/// its dashes ("max-file-mb", "max-samples", "max-channels", "max-horizon"), `value` its
-/// text. Throws MorphError naming the option for a value that is not a number > 0.
+/// The tools' limit options (morph, morph_client), as they accept them.
 inline constexpr const char* kLimitOptions[] = {"--max-file-mb", "--max-samples", "--max-channels", "--max-horizon"};
-void applyLimitOption(SourceReadOptions& options, const std::string& key, const std::string& value);
+/// Sets the limits that `values` (a tool's options by name without the dashes, e.g.
+/// "max-samples" -> "5000") gives. Throws MorphError naming the option for a value that
+/// is not a number > 0 (a whole one for counts).
+void applyLimitOptions(SourceReadOptions& options, const std::map<std::string, std::string>& values);
 
 /// Reads a CSV (time,<joint>...) or BVH motion-capture file; BVH goes through the
 /// `bvh_map:` of the configuration at `config_path`. The window [start, start + duration)

@@ -89,6 +89,9 @@ MorphFeedback createFeedbackMsg(const IterationReport& report);
 /// Feedback of a goal waiting in the server's queue: its place (1: next).
 MorphFeedback createQueuedFeedbackMsg(int queue_position);
 
+/// The action result's error_code of a solver status.
+int errorCodeOf(SolverStatus status);
+
 /// The optimizer's outcome as an action result (error_code from the status; the
 /// trajectory messages are filled by the caller).
 MorphResult createResultMsg(const SolverResult& result, const SampledResult& samples);

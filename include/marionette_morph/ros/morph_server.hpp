@@ -46,7 +46,6 @@
 #include <vector>
 
 #include "marionette_morph/MorphAction.h"
-#include "marionette_morph/io/morph_job.hpp"
 #include "marionette_morph/ros/conversions.hpp"
 
 namespace marionette_morph {
@@ -65,13 +64,11 @@ class MorphServer {
   MorphServer& operator=(const MorphServer&) = delete;
 
  private:
-  /// A validated goal, ready for the optimizer.
+  /// A validated goal, ready for the optimizer (its source skeleton without frames:
+  /// the marionette is drawn at the desired pose).
   struct Job {
     GoalHandle goal;
-    MorphConfig config;
-    SourceMotion motion;
-    MorphProblem problem;
-    Skeleton source_skeleton;  ///< the goal's (no frames: draw the marionette at the desired pose)
+    MorphJobInput input;
   };
   /// One worker thread and the goal it runs.
   struct Worker {
@@ -85,8 +82,6 @@ class MorphServer {
   void readLimits();
   void onGoal(GoalHandle goal);
   void onCancel(GoalHandle goal);
-  /// Builds the job of a goal; throws MorphError naming the fault.
-  Job validate(GoalHandle goal) const;
   void workerLoop(Worker& worker);
   void run(Job& job, Worker& worker);
   /// The waiting goals and their places (1: next), to tell them after the queue moved.
