@@ -143,7 +143,7 @@ if(MARIONETTE_MORPH_FUZZ)
   endforeach()
 endif()
 
-# Benchmark program (not a test): benchmark/README in the top README.
+# Benchmark programs (not tests): doc/performance.md says how to run them.
 find_package(benchmark QUIET)
 if(benchmark_FOUND)
   add_executable(bench_morph benchmark/bench_morph.cpp)
@@ -196,6 +196,13 @@ if(CATKIN_ENABLE_TESTING)
     MORPH_SERVER_EXECUTABLE="$<TARGET_FILE:morph_server>"
     MARIONETTE_CONTROLLER_EXECUTABLE="$<TARGET_FILE:marionette_controller>"
     MORPH_CLIENT_EXECUTABLE="$<TARGET_FILE:morph_client>")
+
+  # The package installed (staged under a temporary DESTDIR) and run from there alone.
+  catkin_add_gtest(test_install test/test_install.cpp)
+  target_link_libraries(test_install gtest_main)
+  add_dependencies(test_install morph morph_server marionette_controller morph_client)
+  target_compile_definitions(test_install PRIVATE BUILD_DIR="${PROJECT_BINARY_DIR}"
+    MARIONETTE_MORPH_INSTALL_PREFIX="${CMAKE_INSTALL_PREFIX}")
 
   # rostests: real roscore, real nodes, real actionlib clients.
   find_package(rostest REQUIRED)

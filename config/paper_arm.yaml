@@ -32,7 +32,7 @@ optimizer:
   steepest_iterations: 2
   # The first iterate: the arm held still at rest (`given`, as the benchmark pins it), or
   # `string_tracking`: the string playing the map's motion, the joints swinging free
-  # (the 10 s waving morph: 7 iterations against 12, the same optimum; see the README).
+  # (the 10 s waving morph: 7 iterations against 12, the same optimum; doc/method.md).
   initial_guess: given
 
 # Further maps a goal can choose by name (Morph goal field `map`).

@@ -1,9 +1,14 @@
 #!/usr/bin/python3
 """Plots of a morph, like the paper's figures, from the files `morph --plot DIR` writes.
 
-  joints_inputs.png  configuration variables and inputs, desired dashed (Fig. 2)
-  cost.png           cost against iteration, and |Dh.zeta| (Fig. 3)
-  frames.png         frames of the marionette against the source pose (Fig. 4)
+  plot_morph.py DIR                  the figures, into DIR:
+    joints_inputs.png  configuration variables and inputs, desired dashed (Fig. 2)
+    cost.png           cost against iteration, and |Dh.zeta| (Fig. 3)
+    frames.png         frames of the marionette against the source pose (Fig. 4)
+  plot_morph.py --animate FILE DIR   an animation (FILE.gif, or FILE.mp4 with ffmpeg) of
+                     the marionette beside the source pose (the marionette at the desired
+                     configuration), its strings coloured by tension; from DIR's
+                     result.csv and drawing.csv
 """
 import csv
 import json
@@ -80,7 +85,7 @@ def plot_cost(out, report):
     plt.close(fig)
 
 
-def plot_frames(out, drawing, count=6):
+def plot_frames(out, drawing, title, count=6):
     header, cols = drawing
     segments = [h[: -len("_x0")] for h in header if h.endswith("_x0")]
     times = numeric(cols["time"])
@@ -117,26 +122,134 @@ def plot_frames(out, drawing, count=6):
         ax.set_ylim(min(all_b) - 0.05, max(all_b) + 0.05)
         ax.set_aspect("equal")
         ax.set_title("t = %.2f s" % t, fontsize=9)
+        ax.set_xlabel("%s (m)" % "xyz"[ax0], fontsize=8)
+        ax.set_ylabel("%s (m)" % "xyz"[ax1], fontsize=8)
+        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    fig.suptitle("marionette (solid) %s the source pose (dashed); strings orange" %
-                 ("beside" if beside else "against"), fontsize=10)
+    view = {(0, 1): "side view, the x-y plane", (0, 2): "front view, the x-z plane",
+            (1, 2): "side view, the y-z plane"}[(ax0, ax1)]
+    fig.suptitle("%s: marionette (solid) %s the source pose (dashed), strings orange; %s" %
+                 (title, "beside" if beside else "against", view), fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "frames.png"), dpi=90)
     plt.close(fig)
 
 
+def animate(path, out, title, fps=20):
+    """The marionette (solid; strings coloured by tension, red where one pushes) beside
+    the source pose (dashed), over time. A planar marionette in its plane (the arm: a
+    side view); one that moves in 3D with z up (the puppet) from the front (x-z) and the
+    side (y-z). One frame per 1/fps s of the morph."""
+    import matplotlib.animation as animation
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.cm import ScalarMappable
+
+    header, cols = read_table(os.path.join(out, "drawing.csv"))
+    _, res = read_table(os.path.join(out, "result.csv"))
+    names = [h[: -len("_x0")] for h in header if h.endswith("_x0")]
+    strings = [n for n in names if n.startswith("string_")]
+    tension = {n: numeric(res["%s_tension" % n[len("string_"):]]) for n in strings}
+    times = numeric(cols["time"])
+    poses = {"result": [], "desired": []}
+    for i, which in enumerate(cols["which"]):
+        poses[which].append([[float(cols["%s_%s" % (n, c)][i]) for c in ("x0", "y0", "z0", "x1", "y1", "z1")]
+                             for n in names])
+    sample_times = times[::2]
+    def span(which, axis):
+        vals = [seg[axis + e] for pose in poses[which] for seg in pose for e in (0, 3)]
+        return min(vals), max(vals)
+    spread = [(min(span("result", k)[0], span("desired", k)[0]), max(span("result", k)[1], span("desired", k)[1]))
+              for k in range(3)]
+    extent = [hi - lo for lo, hi in spread]
+
+    def beside(axis):
+        """The shift along `axis` that puts the source pose 0.3 m past the marionette."""
+        return span("result", axis)[1] - span("desired", axis)[0] + 0.3
+    # A marionette that moves in 3D: front and side views, the source pose beside it; a
+    # planar one: its plane, the source pose over it (as the paper's figures draw it).
+    if min(extent) > 0.05:
+        views = [("front", 0, 2, beside(0)), ("side", 1, 2, beside(1))]
+    else:
+        a, b = sorted(sorted(range(3), key=lambda k: -extent[k])[:2])
+        views = [("side", a, b, 0.0)]
+    all_tensions = [v for values in tension.values() for v in values] or [0.0, 1.0]
+    low, high = min(min(all_tensions), -1e-3), max(max(all_tensions), 1e-3)
+    norm, cmap = TwoSlopeNorm(vmin=low, vcenter=0.0, vmax=high), plt.get_cmap("RdYlGn")
+    height = 4.0 if len(views) == 2 else 3.2
+    def limits(axis, shift):
+        (r0, r1), (d0, d1) = span("result", axis), span("desired", axis)
+        return min(r0, d0 + shift) - 0.05, max(r1, d1 + shift) + 0.05
+    widths = [min(max(height * (limits(a, shift)[1] - limits(a, shift)[0]) / (extent[b] + 0.1), 2.0), 7.0)
+              for _, a, b, shift in views]
+    fig, axes = plt.subplots(1, len(views), figsize=(sum(widths) + 1.4, height + 0.8), squeeze=False,
+                             gridspec_kw={"width_ratios": widths})
+    artists = []
+    for ax, (view, a, b, shift) in zip(axes[0], views):
+        ax.set_xlim(*limits(a, shift))
+        ax.set_ylim(spread[b][0] - 0.05, spread[b][1] + 0.05)
+        ax.set_aspect("equal")
+        ax.set_xlabel("%s (m)" % "xyz"[a], fontsize=8)
+        ax.set_ylabel("%s (m)" % "xyz"[b], fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        ax.set_title("%s: marionette %s source (dashed)" % (view, "|" if shift else "over"), fontsize=8)
+        source = LineCollection([], linewidths=1.5, colors="tab:gray", linestyles="dashed")
+        bodies = LineCollection([], linewidths=2.5, colors="tab:blue")
+        cords = LineCollection([], linewidths=1.2)
+        for collection in (source, bodies, cords):
+            ax.add_collection(collection)
+        artists.append((a, b, shift, bodies, cords, source))
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes[0].tolist(), shrink=0.7, fraction=0.04, pad=0.03,
+                 label="string tension (N); red: pushing")
+    clock = fig.suptitle("", fontsize=10)
+    step = max(1, int(round(1.0 / fps / max(sample_times[1] - sample_times[0], 1e-9)))) if len(sample_times) > 1 else 1
+    picks = list(range(0, len(sample_times), step))
+
+    def draw(k):
+        for a, b, shift, bodies, cords, source in artists:
+            result, desired = poses["result"][k], poses["desired"][k]
+            bodies.set_segments([[(s[a], s[b]), (s[a + 3], s[b + 3])] for n, s in zip(names, result)
+                                 if not n.startswith("string_")])
+            cords.set_segments([[(s[a], s[b]), (s[a + 3], s[b + 3])] for n, s in zip(names, result)
+                                if n.startswith("string_")])
+            cords.set_color([cmap(norm(tension[n][k])) for n in strings])
+            source.set_segments([[(s[a] + shift, s[b]), (s[a + 3] + shift, s[b + 3])] for n, s in zip(names, desired)])
+        clock.set_text("%s   t = %.2f s" % (title, sample_times[k]))
+        return []
+
+    movie = animation.FuncAnimation(fig, draw, frames=picks, blit=False)
+    if path.endswith(".mp4"):
+        if not animation.FFMpegWriter.isAvailable():
+            raise SystemExit("%s: writing .mp4 needs ffmpeg (apt-get install ffmpeg); .gif needs nothing more" % path)
+        writer = animation.FFMpegWriter(fps=fps)
+    elif path.endswith(".gif"):
+        writer = animation.PillowWriter(fps=fps)
+    else:
+        raise SystemExit("%s: an animation is .gif or .mp4" % path)
+    movie.save(path, writer=writer, dpi=72)
+    plt.close(fig)
+
+
 def main():
-    if len(sys.argv) != 2:
-        print("usage: plot_morph.py DIR", file=sys.stderr)
+    args = sys.argv[1:]
+    if len(args) == 3 and args[0] == "--animate":
+        out = args[2]
+        with open(os.path.join(out, "report.json")) as f:
+            report = json.load(f)
+        animate(args[1], out, report.get("model") or "morph")
+        return 0
+    if len(args) != 1:
+        print("usage: plot_morph.py DIR | plot_morph.py --animate FILE.gif|FILE.mp4 DIR", file=sys.stderr)
         return 2
-    out = sys.argv[1]
+    out = args[0]
     with open(os.path.join(out, "report.json")) as f:
         report = json.load(f)
     result = read_table(os.path.join(out, "result.csv"))
     desired = read_table(os.path.join(out, "desired.csv"))
     plot_joints_inputs(out, result, desired, report)
     plot_cost(out, report)
-    plot_frames(out, read_table(os.path.join(out, "drawing.csv")))
+    plot_frames(out, read_table(os.path.join(out, "drawing.csv")), report.get("model") or "morph")
     return 0
 
 

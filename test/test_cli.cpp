@@ -90,6 +90,40 @@ TEST(Cli, WavingMorphWritesResultReportAndPlots) {
   }
 }
 
+TEST(Cli, AnAnimationHasAFramePerTwentiethOfASecondAndTheyDiffer) {
+  TempDir dir;
+  const std::string gif = dir.file("waving.gif");
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") +
+                           " --duration 2 --quiet --animate " + gif);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  // Pillow (matplotlib's GIF writer) reads it back: the frame count, and how far the
+  // first frame's pixels are from the frame 1 s later (the arm has moved; the clock too).
+  const std::string script = dir.file("frames.py",
+                                      "import sys\nfrom PIL import Image, ImageChops\n"
+                                      "im = Image.open(sys.argv[1])\nframes = []\n"
+                                      "for k in range(im.n_frames):\n    im.seek(k)\n    frames.append(im.convert('RGB'))\n"
+                                      "diff = ImageChops.difference(frames[0], frames[20]).getbbox()\n"
+                                      "print(im.n_frames, frames[0].size[0], 0 if diff is None else "
+                                      "(diff[2] - diff[0]) * (diff[3] - diff[1]))\n");
+  FILE* pipe = popen(("/usr/bin/python3 " + script + " " + gif).c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  int frames = 0, width = 0, changed_area = 0;
+  const int read = std::fscanf(pipe, "%d %d %d", &frames, &width, &changed_area);
+  pclose(pipe);
+  ASSERT_EQ(read, 3);
+  EXPECT_EQ(frames, 41);  // 0 to 2 s at 20 frames a second
+  EXPECT_GT(width, 200);
+  EXPECT_GT(changed_area, 2000) << "the frames 1 s apart barely differ";
+}
+
+TEST(Cli, AnAnimationIsAGifOrAnMp4) {
+  TempDir dir;
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") +
+                           " --quiet --animate " + dir.file("waving.avi"));
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("waving.avi: an animation is FILE.gif or FILE.mp4"), std::string::npos) << run.output;
+}
+
 TEST(Cli, QuietSilencesProgress) {
   TempDir dir;
   const std::string src = dir.file("short.csv", "time,shoulder,elbow\n0,0,0.5\n0.5,0.01,0.5\n1.0,0,0.5\n");
@@ -133,7 +167,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadInput{"NotANumber", "time,shoulder,elbow\n0,0,0.5\n0.1,abc,0.5\n", "source.csv:3|field 'shoulder'|not a number"},
         BadInput{"OneSample", "time,shoulder,elbow\n0,0,0.5\n", "source.csv|at least two samples"},
         BadInput{"MissingField", "time,shoulder,elbow\n0,0,0.5\n0.1,0\n", "source.csv:3|expected 3 fields"},
-        BadInput{"NoTimeColumn", "t,shoulder,elbow\n0,0,0.5\n0.1,0,0.5\n", "source.csv:1|'time'"}),
+        BadInput{"NoTimeColumn", "t,shoulder,elbow\n0,0,0.5\n0.1,0,0.5\n", "source.csv:1|no column named 'time'"},
+        BadInput{"UnnamedIndexColumn", ",time,shoulder,elbow\n0,0,0,0.5\n1,0.1,0,0.5\n",
+                 "source.csv:1|column 1 has no name|index=False"}),
     [](const ::testing::TestParamInfo<BadInput>& info) { return info.param.name; });
 
 TEST(Cli, AStallOnAnUnsmoothedSourceSuggestsSmoothing) {

@@ -6,6 +6,8 @@
 #include <cstdlib>
 
 #include "marionette_morph/io/model_file.hpp"
+#include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/io/result_writer.hpp"
 #include "marionette_morph/mapping/smoothing.hpp"
 #include "marionette_morph/mapping/euler_angles.hpp"
 
@@ -138,6 +140,25 @@ TEST(SourceCsv, AByteOrderMarkAndWindowsLineEndsReadAsThePlainFile) {
   std::remove(marked_path.c_str());
 }
 
+TEST(SourceCsv, ColumnsAreReadByNameInAnyOrder) {
+  // pandas and spreadsheets write columns in whatever order the frame has them.
+  const SourceMotion plain = parseSourceCsv("time,shoulder,elbow\n0,0.1,0.5\n0.01,0.2,0.6\n", "plain");
+  const SourceMotion shuffled = parseSourceCsv("elbow,time,shoulder\n0.5,0,0.1\n0.6,0.01,0.2\n", "shuffled");
+  EXPECT_EQ(shuffled.times, plain.times);
+  ASSERT_EQ(shuffled.joints, (std::vector<std::string>{"elbow", "shoulder"}));
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_EQ(shuffled.positions(k, 0), plain.positions(k, 1));
+    EXPECT_EQ(shuffled.positions(k, 1), plain.positions(k, 0));
+  }
+  // Times must increase in their own column wherever it is.
+  try {
+    parseSourceCsv("elbow,time\n0.5,0.2\n0.6,0.1\n", "late");
+    ADD_FAILURE() << "decreasing times were accepted";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("late:3: field 'time': 0.1 is not after"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Smoothing, KeepsSlowMotionAndLinesRemovesFastNoise) {
   // 120 Hz, as the CMU recordings; a second copy with uneven sampling (dropped-frame
   // jitter) for the line, which local-linear smoothing keeps exactly, ends included.
@@ -264,6 +285,26 @@ TEST(Report, WhereTheMarionetteCouldNotFollowIsReported) {
     }
 }
 
+
+TEST(Report, TheDrawingHasBonesNotTheFloatingBasesSlides) {
+  // The puppet's torso floats on three prismatic joints from the world origin: drawn,
+  // they were a line from the origin to the pelvis. Bones and strings only.
+  const std::shared_ptr<const Model> puppet = makeModel("puppet");
+  SampledResult s;
+  s.times = {0.0};
+  s.states = puppet->restState().transpose();
+  s.desired_states = s.states;
+  const std::string path = ::testing::TempDir() + "drawing.csv";
+  writeDrawingCsv(path, *puppet, s);
+  std::ifstream in(path);
+  std::string header;
+  std::getline(in, header);
+  for (const char* slide : {"link_torso_x_", "link_torso_y_", "link_torso_z_"})
+    EXPECT_EQ(header.find(slide), std::string::npos) << slide << " in " << header.substr(0, 300);
+  for (const char* drawn : {"link_left_radius_x0", "string_left_arm_string_x0", "link_left_arm_string_hook_x0"})
+    EXPECT_NE(header.find(drawn), std::string::npos) << drawn;
+  std::remove(path.c_str());
+}
 
 TEST(Config, MarionetteMorphDirPointsAtAnotherPackageFolder) {
   // An installed package (or a user's own folder of models) is found through the

@@ -363,7 +363,7 @@ TEST(ModelFile, BadFilesNameTheirFault) {
             std::string::npos);
   EXPECT_NE(errorOf(rel + "world_link: model_world\n" + string_ok + "rest: {nominal: {knee: 1}}\n").find("rest.nominal: 'knee'"),
             std::string::npos);
-  // Found by fuzzing: a world link below every joint left no moving joint (and the rest
+  // A fuzzer input: a world link below every joint left no moving joint (and the rest
   // pose search then read an empty matrix).
   const std::string below = "name: t\nurdf: ../.." + urdf +
                             "\nworld_link: lower_arm\nkinematic_variables: [string_x, string_length]\n"

@@ -686,7 +686,7 @@ TEST_F(WavingResult, FarIterationEconomiesReachTheSameOptimum) {
   // measured at 12 iterations, costs 39.68621 and 39.68621). The suite's morph (the
   // config's options: one thread, the far economies on) against one with them off.
   // Both end where the last Newton step meets the LQ solves' absolute-tolerance floor
-  // (|Dh.zeta| 1e-5 to 1e-4: doc/performance-log.md), so their costs agree to that noise,
+  // (|Dh.zeta| 1e-5 to 1e-4), so their costs agree to that noise,
   // not to the tolerance: on another CPU of this VM (other round-off) 39.68608 against
   // 39.68613. kSameOptimum is 10x the tolerance; an unfinished Newton phase (one
   // iteration short) is 1.4e-3 off.
@@ -941,7 +941,7 @@ TEST(Options, NewOptionsAreReadFromYamlAndBadValuesNamed) {
 }
 
 TEST(Options, AKeyThatIsNotANameIsRefusedNamingWhere) {
-  // Found by fuzzing: a mapping as a key ("? {a: 1} : 2") escaped as yaml-cpp's conversion error.
+  // A fuzzer input: a mapping as a key ("? {a: 1} : 2") escaped as yaml-cpp's conversion error.
   SolverOptions o;
   for (const char* bad : {"? {a: 1}\n: 2\n", "state_integration: {? [1, 2] : 3}\n"}) {
     try {

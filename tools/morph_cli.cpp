@@ -1,7 +1,7 @@
 // scripts/morph: offline trajectory morphing, no ROS master needed.
 //
 //   morph --model paper_arm --source motion.csv --out result.csv --report report.json
-//         [--config FILE] [--options FILE] [--plot DIR] [--quiet]
+//         [--config FILE] [--options FILE] [--plot DIR] [--animate FILE.gif] [--quiet]
 #include <sys/stat.h>
 
 #include <cstdio>
@@ -21,11 +21,17 @@ namespace {
 const char* kUsage =
     "usage: morph --model NAME --source FILE.csv [--out result.csv] [--report report.json]\n"
     "             [--config FILE.yaml] [--options FILE.yaml] [--plot DIR] [--quiet]\n"
+    "             [--animate FILE.gif|FILE.mp4]   (the marionette beside the source; .mp4 needs ffmpeg)\n"
     "             [--start S] [--duration S]   (a window of the source; FILE.bvh: motion capture)\n"
     "             [--keep-leading-pose]   (BVH: keep a calibration pose the file starts with)\n"
     "             [--initial-guess given|string_tracking]   (the first iterate; the options' by default)\n"
     "             [--max-horizon S] [--max-file-mb N] [--max-samples N] [--max-channels N]\n"
-    "                 (limits on the source: 600 s, 1024 MB, 1000000 samples, 4096 channels)\n";
+    "                 (limits on the source: 600 s, 1024 MB, 1000000 samples, 4096 channels)\n"
+    "CSV: a header naming 'time' and the joints (radians), any order. Exit: 0 converged, 3 not converged\n"
+    "(files written), 2 bad input, 1 internal error.\n"
+    "examples:\n"
+    "  morph --model paper_arm --source data/waving-arm.csv --out result.csv --report report.json --plot plots\n"
+    "  morph --model puppet --source data/mocap/cmu-01_01.bvh --start 1 --duration 2 --animate puppet.gif\n";
 
 struct Arguments {
   std::map<std::string, std::string> values;
@@ -41,7 +47,7 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--keep-leading-pose") { a.keep_leading_pose = true; continue; }
     if (arg == "--help" || arg == "-h") { std::cout << kUsage; std::exit(0); }
     static const char* known[] = {"--model", "--source", "--out", "--report", "--config", "--options", "--plot",
-                                  "--start", "--duration", "--initial-guess"};
+                                  "--start", "--duration", "--initial-guess", "--animate"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
     for (const char* k : kLimitOptions) ok |= arg == k;
@@ -87,12 +93,13 @@ int main(int argc, char** argv) {
       for (const std::string& note : recording.notes) std::fprintf(stderr, "morph: note: %s\n", note.c_str());
     const SourceMotion& motion = recording.motion;
     const std::string out = get(args, "out"), report = get(args, "report"), plot = get(args, "plot");
+    const std::string animation = get(args, "animate");
+    for (const std::string& path : {out, report, plot.empty() ? plot : plot + "/result.csv", animation})
+      if (!path.empty()) makeParentFolders(path);
     if (!out.empty()) checkWritable(out);
     if (!report.empty()) checkWritable(report);
-    if (!plot.empty()) {
-      ::mkdir(plot.c_str(), 0777);
-      checkWritable(plot + "/result.csv");
-    }
+    if (!plot.empty()) checkWritable(plot + "/result.csv");
+    if (!animation.empty()) checkAnimationPath(animation);
     const MorphProblem problem = buildMorphProblem(config, motion);
     const Model& model = *problem.model;
     ProntoSolver solver(problem, config.options);
@@ -116,6 +123,7 @@ int main(int argc, char** argv) {
       writeReportJson(plot + "/report.json", model, motion.origin, result, samples);
       writePlots(plot, model, samples);
     }
+    if (!animation.empty()) writeAnimation(animation, model, samples);
     if (!args.quiet && !result.initial_guess_failure.empty())
       std::fprintf(stderr, "morph: note: started from the given curve (the marionette held still): %s\n",
                    result.initial_guess_failure.c_str());

@@ -25,6 +25,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <sstream>
 
 #include "marionette_morph/MorphAction.h"
@@ -46,7 +47,13 @@ const char* kUsage =
     "                        (limits on a CSV or BVH source: 600 s, 1024 MB, 1000000 samples, 4096 channels)\n"
     "                    [--action NAME] [--out result.csv]\n"
     "                    [--report report.json] [--bag result.bag] [--plot DIR] [--wait-performance]\n"
-    "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n";
+    "                    [--animate FILE.gif|FILE.mp4]   (the marionette beside the source; .mp4 needs ffmpeg)\n"
+    "                    [--controller-state TOPIC] [--timeout S] [--quiet]\n"
+    "CSV: a header naming 'time' and the joints (radians), any order. Exit: 0 succeeded, 3 not converged\n"
+    "(files written), 4 preempted, 2 bad input or goal rejected, 1 no server, server lost or timeout.\n"
+    "examples (with roslaunch marionette_morph morph.launch running):\n"
+    "  morph_client --source data/waving-arm.csv --out result.csv --report report.json --wait-performance\n"
+    "  morph_client --model puppet --source data/mocap/cmu-01_01.bvh --start 1 --duration 2 --animate puppet.gif\n";
 
 /// s without a connection to the server, a goal outstanding, before the client gives up.
 constexpr double kServerLostSeconds = 3.0;
@@ -77,7 +84,7 @@ Arguments parse(int argc, char** argv) {
     if (arg == "--help" || arg == "-h") { std::fputs(kUsage, stdout); std::exit(0); }
     static const char* known[] = {"--source", "--topic", "--model", "--map", "--max-iterations", "--tolerance", "--initial-guess", "--max-wall-time",
                                   "--action", "--out", "--report", "--bag", "--plot", "--controller-state", "--timeout",
-                                  "--start", "--duration"};
+                                  "--start", "--duration", "--animate"};
     bool ok = false;
     for (const char* k : known) ok |= arg == k;
     for (const char* k : kLimitOptions) ok |= arg == k;
@@ -148,10 +155,11 @@ SourceMotion readSourceBag(const std::string& path, std::string topic) {
   return readJointStateMsgs(states, stamped ? stamps : bag_times, where);
 }
 
-void writeSummaryJson(const std::string& path, const std::string& state, const MorphResult& r,
-                      const std::vector<MorphFeedback>& feedback) {
+void writeSummaryJson(const std::string& path, const MorphGoal& goal, const std::string& source, const std::string& state,
+                      const MorphResult& r, const std::vector<MorphFeedback>& feedback) {
   std::ostringstream j;
-  j << "{\n  \"status\": " << jsonString(state) << ",\n  \"message\": " << jsonString(r.message) << ",\n"
+  j << "{\n  \"model\": " << jsonString(goal.model) << ",\n  \"source\": " << jsonString(source)
+    << ",\n  \"status\": " << jsonString(state) << ",\n  \"message\": " << jsonString(r.message) << ",\n"
     << "  \"error_code\": " << r.error_code << ",\n  \"iterations\": " << r.iterations << ",\n"
     << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost) << ",\n  \"initial_guess\": " << jsonString(r.initial_guess)
     << ",\n  \"wall_time_s\": " << jsonNumber(r.wall_time) << ",\n  \"max_loop_residual_m\": " << jsonNumber(r.max_loop_residual)
@@ -202,9 +210,12 @@ int main(int argc, char** argv) {
     const Arguments args = parse(argc, argv);
     const std::string source = args.get("source"), out = args.get("out"), report = args.get("report"),
                       bag_out = args.get("bag"), plot = args.get("plot");
-    if (!plot.empty()) ::mkdir(plot.c_str(), 0777);
+    const std::string animation = args.get("animate");
+    for (const std::string& path : {out, report, bag_out, plot.empty() ? plot : plot + "/result.csv", animation})
+      if (!path.empty()) makeParentFolders(path);
     for (const std::string& path : {out, report, bag_out, plot.empty() ? plot : plot + "/result.csv"})
       if (!path.empty()) checkWritable(path);
+    if (!animation.empty()) checkAnimationPath(animation);
     MorphGoal goal;
     goal.model = args.get("model");
     goal.map = args.get("map");
@@ -234,6 +245,8 @@ int main(int argc, char** argv) {
     actionlib::SimpleActionClient<MorphAction> client(action, true);
     if (!client.waitForServer(ros::Duration(std::min(timeout, 60.0))))
       throw std::runtime_error("no morph server at " + action + " (is morph_server running?)");
+    // The controller's state, written by the spinner's thread, read by this one.
+    std::mutex state_mutex;
     uint32_t completed_before = 0;
     bool have_state = false;
     PerformanceState last_state;
@@ -241,6 +254,7 @@ int main(int argc, char** argv) {
     ros::Subscriber state_sub;
     if (args.wait_performance)
       state_sub = nh.subscribe<PerformanceState>(args.get("controller-state"), 10, [&](const PerformanceState::ConstPtr& s) {
+        std::lock_guard<std::mutex> lock(state_mutex);
         if (!have_state) completed_before = s->completed;
         have_state = true;
         last_state = *s;
@@ -301,10 +315,16 @@ int main(int argc, char** argv) {
           throw MorphError("result.desired: missing, nothing to plot against");
         {
           std::lock_guard<std::mutex> lock(feedback_mutex);
-          writeSummaryJson(plot + "/report.json", state.toString(), *result, feedback);
+          writeSummaryJson(plot + "/report.json", goal, source, state.toString(), *result, feedback);
         }
         writePlots(plot, *model, samples);
         if (!quiet) std::fprintf(stderr, "morph_client: plots in %s\n", plot.c_str());
+      }
+      if (!animation.empty()) {
+        if (samples.desired_states.rows() != static_cast<long>(samples.times.size()))
+          throw MorphError("result.desired: missing, nothing to draw the marionette beside");
+        writeAnimation(animation, *model, samples);
+        if (!quiet) std::fprintf(stderr, "morph_client: animation in %s\n", animation.c_str());
       }
       if (!bag_out.empty()) {
         const std::string ns = action.substr(0, action.find_last_of('/') + 1);
@@ -313,7 +333,7 @@ int main(int argc, char** argv) {
     }
     {
       std::lock_guard<std::mutex> lock(feedback_mutex);
-      if (!report.empty()) writeSummaryJson(report, state.toString(), *result, feedback);
+      if (!report.empty()) writeSummaryJson(report, goal, source, state.toString(), *result, feedback);
     }
     if (state == actionlib::SimpleClientGoalState::PREEMPTED) return 4;
     if (state != actionlib::SimpleClientGoalState::SUCCEEDED) return 3;
@@ -322,12 +342,16 @@ int main(int argc, char** argv) {
       for (;;) {
         if (interrupted) return 1;
         if (ros::WallTime::now() > deadline) throw std::runtime_error("the performance did not finish within --timeout");
-        // One full pass played (finished, or a lap when the controller loops).
-        if (have_state && last_state.completed > completed_before &&
-            std::abs(last_state.duration - result->trajectory.points.back().time_from_start.toSec()) < 1e-6)
-          break;
+        {
+          // One full pass played (finished, or a lap when the controller loops).
+          std::lock_guard<std::mutex> lock(state_mutex);
+          if (have_state && last_state.completed > completed_before &&
+              std::abs(last_state.duration - result->trajectory.points.back().time_from_start.toSec()) < 1e-6)
+            break;
+        }
         ros::WallDuration(0.02).sleep();
       }
+      std::lock_guard<std::mutex> lock(state_mutex);
       if (!quiet) std::fprintf(stderr, "morph_client: the performance has played (%.3f s)\n", last_state.duration);
     }
     return 0;

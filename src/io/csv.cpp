@@ -48,21 +48,28 @@ SourceMotion parseSourceCsv(const std::string& text, const std::string& path, co
   }
   if (header.empty()) throw MorphError(path + ": the file is empty (expected a header 'time,<joint>,...')");
   const int header_line = line_number;
-  if (header[0] != "time")
-    throw MorphError(path + ":" + std::to_string(header_line) + ": first column must be 'time', found '" + header[0] + "'");
-  if (header.size() < 2) throw MorphError(path + ":" + std::to_string(header_line) + ": no joint columns after 'time'");
+  const std::string at_header = path + ":" + std::to_string(header_line) + ": ";
   if (header.size() > static_cast<size_t>(limits.max_channels))
-    throw MorphError(path + ":" + std::to_string(header_line) + ": " + std::to_string(header.size()) +
-                     " columns, beyond the limit of " + std::to_string(limits.max_channels) +
+    throw MorphError(at_header + std::to_string(header.size()) + " columns, beyond the limit of " +
+                     std::to_string(limits.max_channels) +
                      " (--max-channels of morph and morph_client, InputLimits::max_channels)");
-  motion.joints.assign(header.begin() + 1, header.end());
-  for (size_t j = 0; j < motion.joints.size(); ++j) {
-    if (motion.joints[j].empty())
-      throw MorphError(path + ":" + std::to_string(header_line) + ": column " + std::to_string(j + 2) + " has no name");
+  // Columns are read by their names: 'time' anywhere (spreadsheets and pandas may put
+  // it in any place), every other column a joint, in the file's order.
+  size_t time_column = header.size();
+  for (size_t j = 0; j < header.size(); ++j) {
+    if (header[j].empty())
+      throw MorphError(at_header + "column " + std::to_string(j + 1) +
+                       " has no name (every column needs one: 'time' or a joint's; a pandas index? write it with index=False)");
     for (size_t i = 0; i < j; ++i)
-      if (motion.joints[i] == motion.joints[j])
-        throw MorphError(path + ":" + std::to_string(header_line) + ": column '" + motion.joints[j] + "' appears twice");
+      if (header[i] == header[j]) throw MorphError(at_header + "column '" + header[j] + "' appears twice");
+    if (header[j] == "time") time_column = j;
   }
+  if (time_column == header.size())
+    throw MorphError(at_header + "no column named 'time' (the header names 'time' and the joints, e.g. 'time,shoulder,elbow'; found '" +
+                     header[0] + "'" + (header.size() > 1 ? ", ..." : "") + ")");
+  if (header.size() < 2) throw MorphError(at_header + "no joint columns beside 'time'");
+  for (size_t j = 0; j < header.size(); ++j)
+    if (j != time_column) motion.joints.push_back(header[j]);
   std::vector<std::vector<double>> rows;
   while (std::getline(in, line)) {
     ++line_number;
@@ -80,9 +87,9 @@ SourceMotion parseSourceCsv(const std::string& text, const std::string& path, co
         throw MorphError(at + "field '" + header[j] + "': '" + fields[j] + "' is not a number");
       if (!std::isfinite(row[j])) throw MorphError(at + "field '" + header[j] + "': value is not finite (" + fields[j] + ")");
     }
-    if (!rows.empty() && !(row[0] > rows.back()[0]))
-      throw MorphError(at + "field 'time': " + fields[0] + " is not after the previous sample's time (" +
-                       std::to_string(rows.back()[0]) + "): times must strictly increase");
+    if (!rows.empty() && !(row[time_column] > rows.back()[time_column]))
+      throw MorphError(at + "field 'time': " + fields[time_column] + " is not after the previous sample's time (" +
+                       std::to_string(rows.back()[time_column]) + "): times must strictly increase");
     if (rows.size() >= static_cast<size_t>(limits.max_samples))
       throw MorphError(at + "more than " + std::to_string(limits.max_samples) +
                        " samples, the limit (--max-samples of morph and morph_client, InputLimits::max_samples)");
@@ -92,8 +99,9 @@ SourceMotion parseSourceCsv(const std::string& text, const std::string& path, co
     throw MorphError(path + ": needs at least two samples, found " + std::to_string(rows.size()));
   motion.positions.resize(rows.size(), motion.joints.size());
   for (size_t k = 0; k < rows.size(); ++k) {
-    motion.times.push_back(rows[k][0]);
-    for (size_t j = 0; j < motion.joints.size(); ++j) motion.positions(k, j) = rows[k][j + 1];
+    motion.times.push_back(rows[k][time_column]);
+    for (size_t j = 0, joint = 0; j < header.size(); ++j)
+      if (j != time_column) motion.positions(k, joint++) = rows[k][j];
   }
   return motion;
 }

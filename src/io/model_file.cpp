@@ -8,6 +8,10 @@
 #include <algorithm>
 #include <cstdlib>
 #include <functional>
+#include <vector>
+
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "marionette_morph/core/statics.hpp"
 #include "../yaml_file.hpp"
@@ -75,9 +79,37 @@ void addBodies(const urdf::ModelInterface& urdf, const urdf::Link& link, int par
 }
 }  // namespace
 
+namespace {
+bool isDirectory(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+/// The installed share folder of the running program: an installed executable is
+/// <prefix>/lib/marionette_morph/<name> and its data <prefix>/share/marionette_morph;
+/// "" when the program does not run from an install (a devel space's share folder has
+/// no config/).
+std::string installedShareDirectory() {
+  std::vector<char> buffer(4096);
+  const ssize_t n = ::readlink("/proc/self/exe", buffer.data(), buffer.size() - 1);
+  if (n <= 0) return "";
+  std::string dir(buffer.data(), static_cast<size_t>(n));
+  for (int up = 0; up < 3; ++up) {
+    const size_t slash = dir.find_last_of('/');
+    if (slash == std::string::npos || slash == 0) return "";
+    dir.erase(slash);
+    const std::string share = dir + "/share/marionette_morph";
+    if (isDirectory(share + "/config")) return share;
+  }
+  return "";
+}
+}  // namespace
+
 std::string packageDirectory() {
   const char* dir = std::getenv("MARIONETTE_MORPH_DIR");
-  return dir && *dir ? std::string(dir) : std::string(MARIONETTE_MORPH_SOURCE_DIR);
+  if (dir && *dir) return dir;
+  static const std::string installed = installedShareDirectory();
+  return installed.empty() ? std::string(MARIONETTE_MORPH_SOURCE_DIR) : installed;
 }
 
 std::string modelFilePath(const std::string& name) { return packageDirectory() + "/config/" + name + ".model.yaml"; }

@@ -2,6 +2,7 @@
 
 #include "marionette_morph/io/model_file.hpp"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -47,6 +48,11 @@ std::vector<std::string> stateInputHeader(const Model& model) {
   return h;
 }
 }  // namespace
+
+void makeParentFolders(const std::string& path) {
+  for (size_t slash = path.find('/', 1); slash != std::string::npos; slash = path.find('/', slash + 1))
+    ::mkdir(path.substr(0, slash).c_str(), 0777);  // EEXIST and the like: checkWritable says
+}
 
 void checkWritable(const std::string& path) {
   const std::string tmp = temporaryName(path);
@@ -97,6 +103,46 @@ void writePlots(const std::string& dir, const Model& model, const SampledResult&
   writeDrawingCsv(dir + "/drawing.csv", model, samples);
   const std::string command = "/usr/bin/python3 '" + packageDirectory() + "/scripts/plot_morph.py' '" + dir + "'";
   if (std::system(command.c_str()) != 0) throw MorphError(dir + ": plotting failed (is python3-matplotlib installed?)");
+}
+
+namespace {
+bool endsWith(const std::string& text, const std::string& tail) {
+  return text.size() >= tail.size() && text.compare(text.size() - tail.size(), tail.size(), tail) == 0;
+}
+std::string shellQuoted(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+}  // namespace
+
+void checkAnimationPath(const std::string& path) {
+  if (!endsWith(path, ".gif") && !endsWith(path, ".mp4"))
+    throw MorphError(path + ": an animation is FILE.gif or FILE.mp4");
+  if (endsWith(path, ".mp4") && std::system("command -v ffmpeg > /dev/null 2>&1") != 0)
+    throw MorphError(path + ": writing .mp4 needs ffmpeg (apt-get install ffmpeg); .gif needs nothing more");
+  checkWritable(path);
+}
+
+void writeAnimation(const std::string& path, const Model& model, const SampledResult& samples) {
+  char pattern[] = "/tmp/marionette_morph_animation_XXXXXX";
+  const char* dir = ::mkdtemp(pattern);
+  if (!dir) throw MorphError(path + ": no temporary folder for the animation's frames");
+  const std::string folder = dir;
+  writeResultCsv(folder + "/result.csv", model, samples);
+  writeDrawingCsv(folder + "/drawing.csv", model, samples);
+  writeFileAtomically(folder + "/report.json", "{\"model\": " + jsonString(model.name()) + "}\n");
+  // Drawn beside the file under a temporary name of the same extension, then renamed:
+  // no half-written animation is left at `path`.
+  const std::string partial = temporaryName(path) + path.substr(path.size() - 4);
+  const std::string command = "/usr/bin/python3 " + shellQuoted(packageDirectory() + "/scripts/plot_morph.py") +
+                              " --animate " + shellQuoted(partial) + " " + shellQuoted(folder);
+  int status = std::system(command.c_str());
+  if (status == 0 && std::rename(partial.c_str(), path.c_str()) != 0) status = -1;
+  std::remove(partial.c_str());
+  if (std::system(("rm -rf " + shellQuoted(folder)).c_str()) != 0)
+    std::fprintf(stderr, "marionette_morph: note: could not remove %s\n", folder.c_str());
+  if (status != 0) throw MorphError(path + ": drawing the animation failed (is python3-matplotlib installed?)");
 }
 
 void writeResultCsv(const std::string& path, const Model& model, const SampledResult& s) {
@@ -184,11 +230,14 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
 
 void writeDrawingCsv(const std::string& path, const Model& model, const SampledResult& s) {
   // Segments: each body from its parent's joint origin to its own, each hook from its
-  // body's origin, each string from hook to anchor.
+  // body's origin, each string from hook to anchor. A prismatic joint's segment is left
+  // out: it is a slide (a floating base's virtual links from the world origin), not a
+  // bone.
   const int nq = model.numConfiguration(), nb = model.numBodies();
   std::vector<std::pair<int, int>> segments;  // point indices, -1 = world origin
   std::vector<std::string> names;
   for (int b = 0; b < nb; ++b) {
+    if (model.description().bodies[b].joint_type == JointType::kPrismatic) continue;
     segments.emplace_back(model.description().bodies[b].parent, b);
     names.push_back("link_" + model.description().bodies[b].name);
   }

@@ -92,7 +92,7 @@ TEST(BagPlayback, RecordedServerOutputDrivesTheControllerWithNoServerRunning) {
   ASSERT_TRUE(waitFor([&] { std::lock_guard<std::mutex> l(mutex); return state.state == PerformanceState::IDLE; }, 30.0))
       << "the controller did not come up";
   EXPECT_EQ(count, 0) << "joint_states before any performance";
-  // As the README says: --keep-alive, so the latched messages wait for a controller that
+  // --keep-alive (the README says so too), so the latched messages wait for a controller that
   // connects after rosbag play has published them (without it, a controller slower than
   // play's 0.2 s advertise delay misses a three-message bag).
   ChildProcess player({"/usr/bin/rosbag", "play", "--quiet", "--keep-alive", bag_path});

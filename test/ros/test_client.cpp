@@ -72,6 +72,7 @@ TEST(MorphClient, JointStateBagBecomesAGoalAndTheResultIsWritten) {
   std::ifstream json(report);
   const std::string text((std::istreambuf_iterator<char>(json)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("\"converged\": true"), std::string::npos) << text;
+  EXPECT_NE(text.find("\"model\": \"paper_arm\""), std::string::npos) << text;  // the plots' titles name it
   for (const std::string& f : {source, out, result_bag, report}) std::remove(f.c_str());
 }
 

@@ -8,7 +8,7 @@
 // State layout: x = (q, qdot), q = (q_dyn, q_kin): the dynamic variables in body
 // order, then the kinematic ones. Input u = q_kin_ddot.
 //
-// Equations (mixed dynamic-kinematic, see the README):
+// Equations (mixed dynamic-kinematic, see doc/method.md):
 //   M(q_dyn) q_dyn_ddot + h(q_dyn, q_dyn_dot) + b q_dyn_dot - J_dyn' lambda = 0
 //   phi_ddot(q, qdot, q_dyn_ddot, u) + 2 beta phi_dot + beta^2 phi = 0
 // with phi_s = |hook_s - anchor_s| - length_s for each string s. A string's tension

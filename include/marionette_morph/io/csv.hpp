@@ -1,6 +1,7 @@
-// Reading source motions from CSV: a header `time,<joint>,...` then one row per
-// sample; times in seconds (strictly increasing, any rate), joint values in radians.
-// Errors name the file, the line and the field.
+// Reading source motions from CSV: a header naming `time` and the joints, then one row
+// per sample; times in seconds (strictly increasing, any rate), joint values in
+// radians. Columns are found by their names, in any order (`elbow,time,shoulder`, as
+// spreadsheets and pandas write them). Errors name the file, the line and the field.
 #pragma once
 
 #include <string>

@@ -43,8 +43,10 @@ inline constexpr int kMaxModelStrings = 64;
 ModelDescription loadModelDescription(const std::string& yaml_path);
 
 /// The folder holding the package's config/, urdf/, data/ and scripts/: the
-/// environment variable MARIONETTE_MORPH_DIR if set (e.g. an installed share folder),
-/// else the source tree the package was built from.
+/// environment variable MARIONETTE_MORPH_DIR if set (a user's own folder of models),
+/// else the installed share folder of the running program (<prefix>/share/marionette_morph
+/// beside <prefix>/lib/marionette_morph/<program>), else the source tree the package
+/// was built from (a devel space).
 std::string packageDirectory();
 
 /// The package's model file of a model: <package>/config/<name>.model.yaml.

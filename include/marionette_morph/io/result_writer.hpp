@@ -10,6 +10,9 @@ namespace marionette_morph {
 
 /// Throws MorphError if `path` cannot be created (checked before a long run).
 void checkWritable(const std::string& path);
+/// Creates the folders above `path` that do not exist yet (as mkdir -p), so that an
+/// output may name a new folder; a folder that cannot be made shows in checkWritable.
+void makeParentFolders(const std::string& path);
 
 /// result.csv: `time`, each configuration variable, each `<name>_dot`, each input,
 /// then `<string>_tension` (N); one row per sample.
@@ -32,6 +35,17 @@ void writeDrawingCsv(const std::string& path, const Model& model, const SampledR
 /// samples, then scripts/plot_morph.py over them and the report.json the caller has
 /// written there. Throws MorphError if plotting fails.
 void writePlots(const std::string& dir, const Model& model, const SampledResult& samples);
+
+/// An animation of the morph at `path` (.gif; .mp4 where ffmpeg is installed): the
+/// marionette beside the source pose (the marionette at the desired configuration) over
+/// time, its strings coloured by tension (red where one pushes); the arm from the side,
+/// a marionette that moves in 3D from the front and the side; 20 frames a second of the
+/// morph. Drawn by scripts/plot_morph.py from files in a temporary folder. Throws
+/// MorphError if drawing fails.
+void writeAnimation(const std::string& path, const Model& model, const SampledResult& samples);
+/// Refuses, before any work, an animation path that is neither .gif nor .mp4, an .mp4
+/// without ffmpeg, or a path that cannot be written.
+void checkAnimationPath(const std::string& path);
 
 /// JSON text of a number (null for NaN or Inf) and of a string (quoted, escaped).
 std::string jsonNumber(double value);

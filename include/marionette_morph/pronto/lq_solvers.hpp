@@ -1,5 +1,5 @@
 // The linear-quadratic pieces of one PRONTO iteration about an admissible iterate
-// (see the README's "Method" and shared/notes/pronto.md for the equations):
+// (see doc/method.md and shared/notes/pronto.md for the equations):
 //   - the regulator Riccati, whose gain Kr(t) defines the projection operator;
 //   - the costate of the projected system (for the Newton terms);
 //   - the descent Riccati and its affine term, and the forward descent direction
