@@ -176,8 +176,9 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_cli test/test_cli.cpp)
   target_link_libraries(test_cli marionette_morph_core gtest_main)
   target_compile_definitions(test_cli PRIVATE
-    MORPH_EXECUTABLE="$<TARGET_FILE:morph>")
-  add_dependencies(test_cli morph)
+    MORPH_EXECUTABLE="$<TARGET_FILE:morph>"
+    TOOL_EXECUTABLES="$<TARGET_FILE:morph>,$<TARGET_FILE:morph_client>,$<TARGET_FILE:morph_server>,$<TARGET_FILE:marionette_controller>,$<TARGET_FILE:soak_morph_server>")
+  add_dependencies(test_cli morph morph_client morph_server marionette_controller soak_morph_server)
   catkin_add_gtest(test_bvh test/test_bvh.cpp)
   target_link_libraries(test_bvh marionette_morph_core gtest_main)
   catkin_add_gtest(test_bvh_map test/test_bvh_map.cpp)

@@ -124,6 +124,47 @@ TEST(Cli, AnAnimationIsAGifOrAnMp4) {
   EXPECT_NE(run.output.find("waving.avi: an animation is FILE.gif or FILE.mp4"), std::string::npos) << run.output;
 }
 
+TEST(Cli, AnMp4IsWrittenWhereFfmpegIsAndRefusedUpFrontWhereNot) {
+  TempDir dir;
+  const std::string mp4 = dir.file("waving.mp4");
+  const CliRun run = morph("--model paper_arm --source " + testing::packagePath("data/waving-arm.csv") +
+                           " --duration 2 --quiet --animate " + mp4);
+  if (std::system("command -v ffmpeg > /dev/null 2>&1") != 0) {
+    EXPECT_EQ(run.exit_code, 2) << run.output;
+    EXPECT_NE(run.output.find("waving.mp4: writing .mp4 needs ffmpeg"), std::string::npos) << run.output;
+    EXPECT_FALSE(exists(mp4));
+    return;
+  }
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  FILE* pipe = popen(("ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames "
+                      "-of csv=p=0 " + mp4).c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  int frames = 0;
+  const int read = std::fscanf(pipe, "%d", &frames);
+  pclose(pipe);
+  ASSERT_EQ(read, 1);
+  EXPECT_EQ(frames, 41);  // as the GIF: 0 to 2 s at 20 frames a second
+}
+
+TEST(Cli, EveryToolHasHelpWithAnExample) {
+  // No master is needed for --help, not even by the ROS nodes.
+  std::stringstream tools(TOOL_EXECUTABLES);
+  int count = 0;
+  for (std::string tool; std::getline(tools, tool, ','); ++count) {
+    const std::string command = tool + " --help 2>&1";
+    FILE* pipe = popen(command.c_str(), "r");
+    ASSERT_NE(pipe, nullptr) << tool;
+    std::string text;
+    std::array<char, 4096> buffer;
+    while (fgets(buffer.data(), buffer.size(), pipe)) text += buffer.data();
+    const int status = pclose(pipe);
+    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << tool << ": " << text;
+    EXPECT_EQ(text.rfind("usage: ", 0), 0u) << tool << ": " << text;
+    EXPECT_NE(text.find("example"), std::string::npos) << tool << ": " << text;
+  }
+  EXPECT_EQ(count, 5);
+}
+
 TEST(Cli, QuietSilencesProgress) {
   TempDir dir;
   const std::string src = dir.file("short.csv", "time,shoulder,elbow\n0,0,0.5\n0.5,0.01,0.5\n1.0,0,0.5\n");

@@ -80,7 +80,7 @@ TEST_F(Installed, TheSetupFindsThePackageInTheInstallOnly) {
 TEST_F(Installed, TheDemoLaunchRunsFromTheInstallSpace) {
   const std::string port = std::to_string(22000 + ::getpid() % 20000);
   const std::string out = root_ + "/home/demo";
-  const ShellRun demo = runShell(inInstall(root_, "export ROS_MASTER_URI=http://localhost:" + port +
+  const ShellRun demo = runShell(inInstall(root_, "mkdir -p " + out + " && export ROS_MASTER_URI=http://localhost:" + port +
                                                   " && roslaunch -p " + port +
                                                   " marionette_morph demo.launch out_dir:=" + out));
   ASSERT_EQ(demo.exit_code, 0) << demo.output.substr(demo.output.size() > 4000 ? demo.output.size() - 4000 : 0);

@@ -93,12 +93,13 @@ int main(int argc, char** argv) {
       for (const std::string& note : recording.notes) std::fprintf(stderr, "morph: note: %s\n", note.c_str());
     const SourceMotion& motion = recording.motion;
     const std::string out = get(args, "out"), report = get(args, "report"), plot = get(args, "plot");
-    const std::string animation = get(args, "animate");
-    for (const std::string& path : {out, report, plot.empty() ? plot : plot + "/result.csv", animation})
-      if (!path.empty()) makeParentFolders(path);
     if (!out.empty()) checkWritable(out);
     if (!report.empty()) checkWritable(report);
-    if (!plot.empty()) checkWritable(plot + "/result.csv");
+    if (!plot.empty()) {
+      ::mkdir(plot.c_str(), 0777);
+      checkWritable(plot + "/result.csv");
+    }
+    const std::string animation = get(args, "animate");
     if (!animation.empty()) checkAnimationPath(animation);
     const MorphProblem problem = buildMorphProblem(config, motion);
     const Model& model = *problem.model;

@@ -210,11 +210,10 @@ int main(int argc, char** argv) {
     const Arguments args = parse(argc, argv);
     const std::string source = args.get("source"), out = args.get("out"), report = args.get("report"),
                       bag_out = args.get("bag"), plot = args.get("plot");
-    const std::string animation = args.get("animate");
-    for (const std::string& path : {out, report, bag_out, plot.empty() ? plot : plot + "/result.csv", animation})
-      if (!path.empty()) makeParentFolders(path);
+    if (!plot.empty()) ::mkdir(plot.c_str(), 0777);
     for (const std::string& path : {out, report, bag_out, plot.empty() ? plot : plot + "/result.csv"})
       if (!path.empty()) checkWritable(path);
+    const std::string animation = args.get("animate");
     if (!animation.empty()) checkAnimationPath(animation);
     MorphGoal goal;
     goal.model = args.get("model");

@@ -2,7 +2,6 @@
 
 #include "marionette_morph/io/model_file.hpp"
 
-#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -48,11 +47,6 @@ std::vector<std::string> stateInputHeader(const Model& model) {
   return h;
 }
 }  // namespace
-
-void makeParentFolders(const std::string& path) {
-  for (size_t slash = path.find('/', 1); slash != std::string::npos; slash = path.find('/', slash + 1))
-    ::mkdir(path.substr(0, slash).c_str(), 0777);  // EEXIST and the like: checkWritable says
-}
 
 void checkWritable(const std::string& path) {
   const std::string tmp = temporaryName(path);

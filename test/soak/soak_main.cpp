@@ -16,7 +16,11 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--help" || arg == "-h") {
-      std::printf("usage: soak_morph_server [--goals N] [--clients N] [--action NAME] [--node NAME] [--seed N]\n");
+      std::printf("usage: soak_morph_server [--goals N] [--clients N] [--action NAME] [--node NAME] [--seed N]\n"
+                  "Sends N goals (500) from several clients (3) to a running morph server and checks\n"
+                  "every ending, the server's memory, descriptors and threads (exit 1 on any fault).\n"
+                  "example (with roslaunch marionette_morph morph.launch running):\n"
+                  "  soak_morph_server --goals 500 --clients 3\n");
       return 0;
     }
     if (i + 1 >= argc) {

@@ -10,9 +10,6 @@ namespace marionette_morph {
 
 /// Throws MorphError if `path` cannot be created (checked before a long run).
 void checkWritable(const std::string& path);
-/// Creates the folders above `path` that do not exist yet (as mkdir -p), so that an
-/// output may name a new folder; a folder that cannot be made shows in checkWritable.
-void makeParentFolders(const std::string& path);
 
 /// result.csv: `time`, each configuration variable, each `<name>_dot`, each input,
 /// then `<string>_tension` (N); one row per sample.
