@@ -11,39 +11,18 @@
 #include <fstream>
 #include <sstream>
 
+#include "command.hpp"
 #include "test_helpers.hpp"
 
 namespace marionette_morph {
 namespace {
 
-struct CliRun {
-  int exit_code;
-  std::string output;
-};
+using testing::readFile;
+using CliRun = testing::CommandRun;
 
-CliRun morph(const std::string& args) {
-  const std::string command = std::string(MORPH_EXECUTABLE) + " " + args + " 2>&1";
-  CliRun run{-1, ""};
-  FILE* pipe = popen(command.c_str(), "r");
-  if (!pipe) return run;
-  std::array<char, 4096> buffer;
-  while (fgets(buffer.data(), buffer.size(), pipe)) run.output += buffer.data();
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
+CliRun morph(const std::string& args) { return testing::runCommand(std::string(MORPH_EXECUTABLE) + " " + args); }
 
-bool exists(const std::string& path) {
-  struct stat st;
-  return ::stat(path.c_str(), &st) == 0;
-}
-
-std::string readFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+bool exists(const std::string& path) { return testing::fileExists(path); }
 
 class TempDir {
  public:
@@ -105,11 +84,10 @@ TEST(Cli, AnAnimationHasAFramePerTwentiethOfASecondAndTheyDiffer) {
                                       "diff = ImageChops.difference(frames[0], frames[20]).getbbox()\n"
                                       "print(im.n_frames, frames[0].size[0], 0 if diff is None else "
                                       "(diff[2] - diff[0]) * (diff[3] - diff[1]))\n");
-  FILE* pipe = popen(("/usr/bin/python3 " + script + " " + gif).c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
+  const CliRun counted = testing::runCommand("/usr/bin/python3 " + script + " " + gif);
+  ASSERT_EQ(counted.exit_code, 0) << counted.output;
   int frames = 0, width = 0, changed_area = 0;
-  const int read = std::fscanf(pipe, "%d %d %d", &frames, &width, &changed_area);
-  pclose(pipe);
+  const int read = std::sscanf(counted.output.c_str(), "%d %d %d", &frames, &width, &changed_area);
   ASSERT_EQ(read, 3);
   EXPECT_EQ(frames, 41);  // 0 to 2 s at 20 frames a second
   EXPECT_GT(width, 200);
@@ -136,12 +114,11 @@ TEST(Cli, AnMp4IsWrittenWhereFfmpegIsAndRefusedUpFrontWhereNot) {
     return;
   }
   ASSERT_EQ(run.exit_code, 0) << run.output;
-  FILE* pipe = popen(("ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames "
-                      "-of csv=p=0 " + mp4).c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
+  const CliRun probed = testing::runCommand(
+      "ffprobe -v error -count_frames -select_streams v:0 -show_entries stream=nb_read_frames -of csv=p=0 " + mp4);
+  ASSERT_EQ(probed.exit_code, 0) << probed.output;
   int frames = 0;
-  const int read = std::fscanf(pipe, "%d", &frames);
-  pclose(pipe);
+  const int read = std::sscanf(probed.output.c_str(), "%d", &frames);
   ASSERT_EQ(read, 1);
   EXPECT_EQ(frames, 41);  // as the GIF: 0 to 2 s at 20 frames a second
 }
@@ -151,14 +128,9 @@ TEST(Cli, EveryToolHasHelpWithAnExample) {
   std::stringstream tools(TOOL_EXECUTABLES);
   int count = 0;
   for (std::string tool; std::getline(tools, tool, ','); ++count) {
-    const std::string command = tool + " --help 2>&1";
-    FILE* pipe = popen(command.c_str(), "r");
-    ASSERT_NE(pipe, nullptr) << tool;
-    std::string text;
-    std::array<char, 4096> buffer;
-    while (fgets(buffer.data(), buffer.size(), pipe)) text += buffer.data();
-    const int status = pclose(pipe);
-    EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << tool << ": " << text;
+    const CliRun help = testing::runCommand(tool + " --help");
+    const std::string& text = help.output;
+    EXPECT_EQ(help.exit_code, 0) << tool << ": " << text;
     EXPECT_EQ(text.rfind("usage: ", 0), 0u) << tool << ": " << text;
     EXPECT_NE(text.find("example"), std::string::npos) << tool << ": " << text;
   }

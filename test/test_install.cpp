@@ -8,40 +8,18 @@
 
 #include <unistd.h>
 
-#include <array>
-#include <cstdio>
 #include <cstdlib>
 #include <fstream>
-#include <regex>
-#include <sstream>
 #include <string>
+
+#include "command.hpp"
 
 namespace {
 
-struct ShellRun {
-  int exit_code = -1;
-  std::string output;  ///< stdout and stderr
-};
-
-ShellRun runShell(const std::string& command) {
-  ShellRun run;
-  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) return run;
-  std::array<char, 4096> buffer;
-  for (size_t n; (n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0;) run.output.append(buffer.data(), n);
-  const int status = ::pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
-
-std::string readFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-bool exists(const std::string& path) { return std::ifstream(path).good(); }
+using marionette_morph::testing::CommandRun;
+using marionette_morph::testing::fileExists;
+using marionette_morph::testing::readFile;
+using marionette_morph::testing::runCommand;
 
 /// A command in a clean environment that has only the staged install's setup.bash (and
 /// the sanitizers' options, when this is an instrumented build).
@@ -59,20 +37,20 @@ class Installed : public ::testing::Test {
     stage_ = std::string(std::getenv("ROS_HOME") ? std::getenv("ROS_HOME") : "/tmp") + "/install_" +
              std::to_string(::getpid());
     root_ = stage_ + MARIONETTE_MORPH_INSTALL_PREFIX;
-    install_ = runShell("rm -rf " + stage_ + " && DESTDIR=" + stage_ + " cmake --install " + BUILD_DIR +
+    install_ = runCommand("rm -rf " + stage_ + " && DESTDIR=" + stage_ + " cmake --install " + BUILD_DIR +
                         " && mkdir -p " + root_ + "/home");
   }
-  static void TearDownTestSuite() { runShell("rm -rf " + stage_); }
+  static void TearDownTestSuite() { runCommand("rm -rf " + stage_); }
   void SetUp() override { ASSERT_EQ(install_.exit_code, 0) << install_.output.substr(0, 3000); }
 
   static std::string stage_, root_;
-  static ShellRun install_;
+  static CommandRun install_;
 };
 std::string Installed::stage_, Installed::root_;
-ShellRun Installed::install_;
+CommandRun Installed::install_;
 
 TEST_F(Installed, TheSetupFindsThePackageInTheInstallOnly) {
-  const ShellRun found = runShell(inInstall(root_, "rospack find marionette_morph && catkin_find --libexec marionette_morph"));
+  const CommandRun found = runCommand(inInstall(root_, "rospack find marionette_morph && catkin_find --libexec marionette_morph"));
   ASSERT_EQ(found.exit_code, 0) << found.output;
   EXPECT_EQ(found.output, root_ + "/share/marionette_morph\n" + root_ + "/lib/marionette_morph\n");
 }
@@ -80,7 +58,7 @@ TEST_F(Installed, TheSetupFindsThePackageInTheInstallOnly) {
 TEST_F(Installed, TheDemoLaunchRunsFromTheInstallSpace) {
   const std::string port = std::to_string(22000 + ::getpid() % 20000);
   const std::string out = root_ + "/home/demo";
-  const ShellRun demo = runShell(inInstall(root_, "mkdir -p " + out + " && export ROS_MASTER_URI=http://localhost:" + port +
+  const CommandRun demo = runCommand(inInstall(root_, "mkdir -p " + out + " && export ROS_MASTER_URI=http://localhost:" + port +
                                                   " && roslaunch -p " + port +
                                                   " marionette_morph demo.launch out_dir:=" + out));
   ASSERT_EQ(demo.exit_code, 0) << demo.output.substr(demo.output.size() > 4000 ? demo.output.size() - 4000 : 0);
@@ -88,7 +66,7 @@ TEST_F(Installed, TheDemoLaunchRunsFromTheInstallSpace) {
   EXPECT_NE(report.find("\"converged\": true"), std::string::npos) << report.substr(0, 600);
   EXPECT_NE(report.find("\"model\": \"paper_arm\""), std::string::npos) << report.substr(0, 600);
   for (const char* file : {"result.csv", "result.bag", "plots/joints_inputs.png", "plots/frames.png"})
-    EXPECT_TRUE(exists(out + "/" + file)) << file;
+    EXPECT_TRUE(fileExists(out + "/" + file)) << file;
   EXPECT_NE(demo.output.find("performance"), std::string::npos) << "the client did not wait for the performance";
 }
 
@@ -96,17 +74,19 @@ TEST_F(Installed, TheCliReadsTheInstalledShareFolder) {
   const std::string share = root_ + "/share/marionette_morph";
   const std::string morph = "rosrun marionette_morph morph --model paper_arm --source " + share +
                             "/data/waving-arm.csv --duration 2 --quiet --report " + root_ + "/home/report.json";
-  const ShellRun as_shipped = runShell(inInstall(root_, morph));
+  const CommandRun as_shipped = runCommand(inInstall(root_, morph));
   EXPECT_EQ(as_shipped.exit_code, 0) << as_shipped.output;
   // The installed config allowed 2 iterations: only a program that reads it stops there.
   const std::string config = share + "/config/paper_arm.yaml";
   const std::string original = readFile(config);
   std::string text = original;
-  const std::regex limit("max_iterations: [0-9]+");
-  ASSERT_TRUE(std::regex_search(text, limit)) << config;
-  text = std::regex_replace(text, limit, "max_iterations: 2");
+  const std::string key = "max_iterations: ";
+  const size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos) << config;
+  const size_t value = at + key.size();
+  text.replace(value, text.find_first_not_of("0123456789", value) - value, "2");
   std::ofstream(config) << text;
-  const ShellRun limited = runShell(inInstall(root_, morph));
+  const CommandRun limited = runCommand(inInstall(root_, morph));
   EXPECT_EQ(limited.exit_code, 3) << limited.output;  // finished without converging
   const std::string report = readFile(root_ + "/home/report.json");
   EXPECT_NE(report.find("\"iterations\": 2,"), std::string::npos) << report.substr(0, 400);

@@ -309,9 +309,10 @@ int main(int argc, char** argv) {
       const std::shared_ptr<const Model> model = makeModel(goal.model);
       const SampledResult samples = readResultMsg(*model, *result);
       if (!out.empty()) writeResultCsv(out, *model, samples);
+      const bool has_desired = samples.desired_states.rows() == static_cast<long>(samples.times.size());
+      if ((!plot.empty() || !animation.empty()) && !has_desired)
+        throw MorphError("result.desired: missing, nothing to draw the marionette against");
       if (!plot.empty()) {
-        if (samples.desired_states.rows() != static_cast<long>(samples.times.size()))
-          throw MorphError("result.desired: missing, nothing to plot against");
         {
           std::lock_guard<std::mutex> lock(feedback_mutex);
           writeSummaryJson(plot + "/report.json", goal, source, state.toString(), *result, feedback);
@@ -320,8 +321,6 @@ int main(int argc, char** argv) {
         if (!quiet) std::fprintf(stderr, "morph_client: plots in %s\n", plot.c_str());
       }
       if (!animation.empty()) {
-        if (samples.desired_states.rows() != static_cast<long>(samples.times.size()))
-          throw MorphError("result.desired: missing, nothing to draw the marionette beside");
         writeAnimation(animation, *model, samples);
         if (!quiet) std::fprintf(stderr, "morph_client: animation in %s\n", animation.c_str());
       }

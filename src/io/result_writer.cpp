@@ -11,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <iomanip>
+#include <vector>
 #include <sstream>
 
 namespace marionette_morph {
@@ -91,14 +92,6 @@ std::string jsonString(const std::string& text) {
   return out + "\"";
 }
 
-void writePlots(const std::string& dir, const Model& model, const SampledResult& samples) {
-  writeResultCsv(dir + "/result.csv", model, samples);
-  writeDesiredCsv(dir + "/desired.csv", model, samples);
-  writeDrawingCsv(dir + "/drawing.csv", model, samples);
-  const std::string command = "/usr/bin/python3 '" + packageDirectory() + "/scripts/plot_morph.py' '" + dir + "'";
-  if (std::system(command.c_str()) != 0) throw MorphError(dir + ": plotting failed (is python3-matplotlib installed?)");
-}
-
 namespace {
 bool endsWith(const std::string& text, const std::string& tail) {
   return text.size() >= tail.size() && text.compare(text.size() - tail.size(), tail.size(), tail) == 0;
@@ -108,7 +101,20 @@ std::string shellQuoted(const std::string& text) {
   for (char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return out + "'";
 }
+/// scripts/plot_morph.py with `arguments` (each quoted for the shell); its exit status.
+int runPlotScript(const std::vector<std::string>& arguments) {
+  std::string command = "/usr/bin/python3 " + shellQuoted(packageDirectory() + "/scripts/plot_morph.py");
+  for (const std::string& argument : arguments) command += " " + shellQuoted(argument);
+  return std::system(command.c_str());
+}
 }  // namespace
+
+void writePlots(const std::string& dir, const Model& model, const SampledResult& samples) {
+  writeResultCsv(dir + "/result.csv", model, samples);
+  writeDesiredCsv(dir + "/desired.csv", model, samples);
+  writeDrawingCsv(dir + "/drawing.csv", model, samples);
+  if (runPlotScript({dir}) != 0) throw MorphError(dir + ": plotting failed (is python3-matplotlib installed?)");
+}
 
 void checkAnimationPath(const std::string& path) {
   if (!endsWith(path, ".gif") && !endsWith(path, ".mp4"))
@@ -129,9 +135,7 @@ void writeAnimation(const std::string& path, const Model& model, const SampledRe
   // Drawn beside the file under a temporary name of the same extension, then renamed:
   // no half-written animation is left at `path`.
   const std::string partial = temporaryName(path) + path.substr(path.size() - 4);
-  const std::string command = "/usr/bin/python3 " + shellQuoted(packageDirectory() + "/scripts/plot_morph.py") +
-                              " --animate " + shellQuoted(partial) + " " + shellQuoted(folder);
-  int status = std::system(command.c_str());
+  int status = runPlotScript({"--animate", partial, folder});
   if (status == 0 && std::rename(partial.c_str(), path.c_str()) != 0) status = -1;
   std::remove(partial.c_str());
   if (std::system(("rm -rf " + shellQuoted(folder)).c_str()) != 0)
