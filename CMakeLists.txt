@@ -79,6 +79,7 @@ add_library(marionette_morph_core STATIC
   src/integration/cvodes_integrator.cpp
   src/pronto/problem.cpp
   src/pronto/cost.cpp
+  src/pronto/constraints.cpp
   src/pronto/cost_terms.cpp
   src/pronto/lq_solvers.cpp
   src/pronto/projection.cpp
@@ -171,6 +172,8 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_puppet marionette_morph_core gtest_main)
   catkin_add_gtest(test_cost test/test_cost.cpp)
   target_link_libraries(test_cost marionette_morph_core gtest_main)
+  catkin_add_gtest(test_constraints test/test_constraints.cpp)
+  target_link_libraries(test_constraints marionette_morph_core gtest_main)
   catkin_add_gtest(test_mapping test/test_mapping.cpp)
   target_link_libraries(test_mapping marionette_morph_core gtest_main)
   catkin_add_gtest(test_cli test/test_cli.cpp)

@@ -75,6 +75,8 @@ void runMorph(benchmark::State& state, const MorphConfig& config, const SourceMo
   state.counters["iterations"] = result.iterations;
   state.counters["converged"] = result.converged();
   state.counters["cost"] = result.cost;
+  state.counters["barrier_phases"] = result.barrier_phases;
+  state.counters["least_tension_n"] = sampleResult(problem, result.trajectory).least_tension.minCoeff();
   state.counters["wall_s"] = result.wall_time_s;
   state.counters["threads"] = config.options.threads;
   // The fastest run, the fastest reference computation after a run (see
@@ -111,6 +113,31 @@ void BM_WavingMorphStringTrackingOneCore(benchmark::State& state) {
   runMorph(state, config, repeated(1));
 }
 BENCHMARK(BM_WavingMorphStringTrackingOneCore)->UseManualTime()->Iterations(3)->Unit(benchmark::kSecond);
+
+/// Taut strings (the default) where the bilateral optimum pushes: data/arm-fast-drop.csv,
+/// the arm raised by 1.2 rad over 0.5-1.5 s and let down in 0.25 s from 2 s (4 s in
+/// all), faster than it falls. Arg 0: `strings: bilateral`, 1: taut.
+void BM_ArmFastDrop(benchmark::State& state) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  config.options.threads = 1;
+  config.taut_strings = state.range(0) == 1;
+  state.SetLabel(config.taut_strings ? "taut" : "bilateral");
+  runMorph(state, config, readSourceCsv(std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/arm-fast-drop.csv"));
+}
+BENCHMARK(BM_ArmFastDrop)->Arg(0)->Arg(1)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
+
+/// The 10 s waving morph with the rig's reach on the control point, string_x in
+/// [-0.5, 0.8] m (the unlimited optimum goes past 1.9 m).
+void BM_WavingRigLimitedOneCore(benchmark::State& state) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  ModelDescription d = config.model->description();
+  d.rig_limits.push_back({"string_x", -0.5, 0.8});
+  config.model = std::make_shared<const Model>(d);
+  config.options.threads = 1;
+  config.options.max_iterations = 100;
+  runMorph(state, config, repeated(1));
+}
+BENCHMARK(BM_WavingRigLimitedOneCore)->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
 
 /// The puppet (80 states, 18 inputs) morphed from the start of a shipped CMU recording
 /// (its calibration pose dropped): BM_PuppetMorph2s/0 (cmu-01_01.bvh) and /1

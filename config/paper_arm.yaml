@@ -27,7 +27,10 @@ optimizer:
   # the parallel linearization and Newton terms, the same as one thread). The puppet
   # gains from two (0.5 s window: 0.81 s against 1.2-1.4 s).
   threads: 1
-  max_iterations: 50
+  # The waving morph converges in 12; a motion whose unconstrained optimum would push on
+  # the string takes barrier phases after that (data/arm-fast-drop.csv, the arm lowered
+  # faster than it falls: 36; 36 to 70 as that motion is rounded).
+  max_iterations: 100
   tolerance: 1.0e-6
   steepest_iterations: 2
   # The first iterate: the arm held still at rest (`given`, as the benchmark pins it), or

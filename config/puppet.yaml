@@ -2,6 +2,14 @@
 # cost weights and optimizer options. The model itself: config/puppet.model.yaml.
 model: puppet
 
+# Strings that may push (the paper's bilateral problem). The taut problem (the
+# package's default, `strings: taut`: every tension at least its string's min_tension)
+# does not converge on the puppet's motion-capture windows yet: the 1 to 3 s window of
+# cmu-01_01 stops at the iteration limit with the torso strings still pushing (-33 N;
+# bilateral: -190 N). Results report every string's least tension and where it is below
+# min_tension.
+strings: bilateral
+
 # Motion capture (BVH) to puppet joint values: see include/marionette_morph/io/bvh_map.hpp.
 # CMU files: y up, the actor faces +z, +x is the actor's left.
 bvh_map:

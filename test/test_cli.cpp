@@ -2,6 +2,7 @@
 // naming the file, the line and the field, with a non-zero exit and no output left.
 #include <gtest/gtest.h>
 
+
 #include <cmath>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -318,6 +319,11 @@ TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
   const std::string json = readFile(report);
   EXPECT_NE(json.find("\"pushing_intervals_s\""), std::string::npos);
   EXPECT_NE(json.find("\"lknee_rx\""), std::string::npos);  // per-joint RMS tracking error
+  // The strings: the mode, each one's min_tension, least tension (between the samples
+  // too), when, and where below min_tension; the objective beside the tracking cost.
+  for (const char* key : {"\"strings_mode\": \"bilateral\"", "\"objective\"", "\"constraint_cost\"", "\"min_tension_n\": 0.1",
+                          "\"least_tension_n\"", "\"least_tension_time_s\"", "\"below_min_tension_s\"", "\"rig_limits\": ["})
+    EXPECT_NE(json.find(key), std::string::npos) << key;
   const CliRun bad = morph("--model puppet --source " + dir.file("bad.bvh", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n}\n") +
                            " --out " + dir.file("bad.csv"));
   EXPECT_EQ(bad.exit_code, 2);
@@ -330,6 +336,26 @@ TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
 double jsonNumberAfter(const std::string& json, const std::string& key, size_t from = 0) {
   const size_t at = json.find("\"" + key + "\": ", from);
   return at == std::string::npos ? std::nan("") : std::stod(json.substr(at + key.size() + 4));
+}
+
+TEST(Cli, TautStringsAreReportedWithTheirLeastTensionAndTheObjective) {
+  // The arm lowered faster than it falls (data/arm-fast-drop.csv): converged taut, every
+  // tension at least min_tension, the barrier's phases and part reported.
+  TempDir dir;
+  const std::string report = dir.file("report.json");
+  const std::string options = dir.file("options.yaml", "max_iterations: 200\n");
+  const CliRun run =
+      morph("--model paper_arm --source " + std::string(MARIONETTE_MORPH_SOURCE_DIR) + "/data/arm-fast-drop.csv --options " +
+            options + " --report " + report);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("strings taut: every tension at or above its min_tension"), std::string::npos) << run.output;
+  const std::string json = readFile(report);
+  EXPECT_NE(json.find("\"strings_mode\": \"taut\""), std::string::npos);
+  EXPECT_NE(json.find("\"below_min_tension_s\": []"), std::string::npos) << json.substr(0, 800);
+  EXPECT_GE(jsonNumberAfter(json, "least_tension_n"), 0.1);
+  EXPECT_GE(jsonNumberAfter(json, "phases"), 1.0);
+  const double tracking = jsonNumberAfter(json, "final_cost"), objective = jsonNumberAfter(json, "objective");
+  EXPECT_NEAR(objective, tracking + jsonNumberAfter(json, "constraint_cost"), 1e-9 * objective);
 }
 
 TEST(Cli, PuppetResultIsResampledNearTheOptimizersCost) {

@@ -108,6 +108,8 @@ TEST(ResultMessages, AdmissibleDesiredAndStringsRoundTrip) {
   EXPECT_DOUBLE_EQ(st.control_point.y, 0.45);             // the rail
   EXPECT_DOUBLE_EQ(st.length, s.states(0, 3));
   EXPECT_NEAR(st.tension, 0.04 * 9.81 / 2, 1e-6);
+  EXPECT_DOUBLE_EQ(st.min_tension, 0.1);  // the model's
+  EXPECT_DOUBLE_EQ(st.tension_margin, st.tension - 0.1);
   // The hook hangs string_length below the control point (the loop is closed).
   EXPECT_NEAR(std::hypot(st.hook.x - st.control_point.x, st.hook.y - st.control_point.y), st.length, 1e-12);
   const SampledResult back = readResultMsg(model, msg);
@@ -118,6 +120,23 @@ TEST(ResultMessages, AdmissibleDesiredAndStringsRoundTrip) {
   EXPECT_LT((back.desired_inputs - s.desired_inputs).cwiseAbs().maxCoeff(), 1e-15);
   msg.trajectory.joint_names[1] = "wrist";
   EXPECT_THROW(readResultMsg(model, msg), MorphError);
+}
+
+TEST(ResultMessages, StringsAreColouredByTheirTensionMargin) {
+  // Red at (and below) min_tension, green from max(10 min_tension, 1 N) above it,
+  // yellow between; a margin that is not a number is red.
+  for (const double margin : {-5.0, 0.0, std::nan("")}) {
+    const std_msgs::ColorRGBA c = createTensionMarginColor(margin, 0.1);
+    EXPECT_FLOAT_EQ(c.r, 1.0f) << margin;
+    EXPECT_LT(c.g, 0.2f) << margin;
+  }
+  const std_msgs::ColorRGBA half = createTensionMarginColor(0.5, 0.1), full = createTensionMarginColor(1.0, 0.1);
+  EXPECT_GT(half.r, 0.9f);
+  EXPECT_GT(half.g, 0.8f) << "yellow halfway";
+  EXPECT_LT(full.r, 0.2f);
+  EXPECT_GT(full.g, 0.7f) << "green at 1 N above 0.1 N";
+  EXPECT_EQ(createTensionMarginColor(50.0, 3.0).r, createTensionMarginColor(30.0, 3.0).r) << "green from 30 N above 3 N";
+  EXPECT_GT(createTensionMarginColor(15.0, 3.0).r, 0.9f);
 }
 
 TEST(ParameterConfig, RosParametersGoThroughTheYamlParser) {

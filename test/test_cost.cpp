@@ -11,6 +11,7 @@
 #include "marionette_morph/core/kinematics.hpp"
 #include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/io/morph_job.hpp"
+#include "marionette_morph/pronto/constraints.hpp"
 #include "marionette_morph/pronto/cost.hpp"
 #include "test_helpers.hpp"
 
@@ -98,7 +99,15 @@ TEST(CostTerms, GradientsAndHessiansOfEveryTermMatchFiniteDifferences) {
   const int nx = p.model->numState(), nu = p.model->numInput();
   std::mt19937 rng(9);
   const double h = 1e-6;
-  for (const auto& term : p.cost->terms) {
+  // With the constraints' barrier on taut strings and rig limits on two control points:
+  // at these random points some tensions are negative (its quadratic part), some above
+  // delta (the log).
+  auto constraints = std::make_shared<ConstraintSet>(modelConstraints(*p.model, true));
+  constraints->bounds.push_back({p.model->configurationIndex("left_arm_string_x"), -0.3, 0.4});
+  constraints->bounds.push_back({p.model->configurationIndex("right_arm_string_length"), 0.2, INFINITY});
+  std::vector<std::shared_ptr<const CostTerm>> terms = p.cost->terms;
+  terms.push_back(makeConstraintBarrier(*p.model, constraints, 0.5, 0.05));
+  for (const auto& term : terms) {
     CostModel single;
     single.terms.push_back(term);
     Cost cost(*p.model, std::make_shared<CostModel>(single), *p.desired, p.end_time);
@@ -148,7 +157,8 @@ TEST(CostTerms, GradientsAndHessiansOfEveryTermMatchFiniteDifferences) {
       }
       // Gauss-Newton: symmetric, positive semidefinite, equal to the full Hessian
       // where the residual is zero (the desired state itself).
-      EXPECT_LT((gauss_newton.lxx - gauss_newton.lxx.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+      EXPECT_LT((gauss_newton.lxx - gauss_newton.lxx.transpose()).cwiseAbs().maxCoeff(),
+                1e-15 * std::max(1.0, gauss_newton.lxx.cwiseAbs().maxCoeff()));
       EXPECT_GT(Eigen::SelfAdjointEigenSolver<Matrix>(gauss_newton.lxx).eigenvalues().minCoeff(), -1e-9);
       Vector xd(nx), ud(nu);
       p.desired->evaluate(t, xd, ud);

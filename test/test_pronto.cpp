@@ -1182,6 +1182,7 @@ TEST(Solver, AMotionWithFeaturesBetweenTheSamplesConvergesOnRefinedRecords) {
   }
   MorphConfig config = loadMorphConfig("paper_arm");
   config.source_smoothing_hz = 5.0;
+  config.taut_strings = false;  // the records' claim, on the unconstrained problem (its optimum pushes)
   const MorphProblem problem = buildMorphProblem(config, motion);
   auto solve = [&](double refinement, double direction_refinement) {
     SolverOptions options = config.options;
@@ -1224,7 +1225,12 @@ TEST(Solver, AMotionTheArmCannotDoGivesAnAdmissibleTrajectoryAndSaysWhere) {
   const SolverResult result = solver.solve(constantTrajectory(problem.start_time, problem.end_time,
                                                               problem.initial_state, Vector::Zero(2)));
   ASSERT_FALSE(result.history.empty());
-  for (size_t i = 1; i < result.history.size(); ++i) EXPECT_LE(result.history[i].cost, result.history[i - 1].cost);
+  // (Within each phase: its strings push, and the barrier phases have objectives of their own.)
+  for (size_t i = 1; i < result.history.size(); ++i) {
+    if (result.history[i].barrier_phase == result.history[i - 1].barrier_phase) {
+      EXPECT_LE(result.history[i].cost, result.history[i - 1].cost) << result.history[i].iteration;
+    }
+  }
   const SampledResult s = sampleResult(problem, result.trajectory);
   EXPECT_LT(s.max_loop_residual, 1e-9);
   const auto& elbow = s.off_track_intervals[1];

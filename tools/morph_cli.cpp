@@ -132,6 +132,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s after %d iterations: cost %.6g, %.3f s, max loop residual %.2e m\n",
                    toString(result.status), result.iterations, result.cost, result.wall_time_s,
                    samples.max_loop_residual);
+    if (!args.quiet && model.numStrings() > 0) std::fprintf(stderr, "%s\n", stringsSummary(model, samples).c_str());
     return result.converged() ? 0 : 3;
   } catch (const MorphError& e) {
     std::fprintf(stderr, "morph: error: %s\n", e.what());

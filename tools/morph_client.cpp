@@ -161,7 +161,9 @@ void writeSummaryJson(const std::string& path, const MorphGoal& goal, const std:
   j << "{\n  \"model\": " << jsonString(goal.model) << ",\n  \"source\": " << jsonString(source)
     << ",\n  \"status\": " << jsonString(state) << ",\n  \"message\": " << jsonString(r.message) << ",\n"
     << "  \"error_code\": " << r.error_code << ",\n  \"iterations\": " << r.iterations << ",\n"
-    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost) << ",\n  \"initial_guess\": " << jsonString(r.initial_guess)
+    << "  \"converged\": " << (r.converged ? "true" : "false") << ",\n  \"final_cost\": " << jsonNumber(r.final_cost)
+    << ",\n  \"strings_mode\": " << jsonString(r.strings_mode) << ",\n  \"objective\": " << jsonNumber(r.objective)
+    << ",\n  \"constraint_cost\": " << jsonNumber(r.constraint_cost) << ",\n  \"initial_guess\": " << jsonString(r.initial_guess)
     << ",\n  \"wall_time_s\": " << jsonNumber(r.wall_time) << ",\n  \"max_loop_residual_m\": " << jsonNumber(r.max_loop_residual)
     << ",\n  \"samples\": " << r.trajectory.points.size() << ",\n  \"history\": [";
   for (size_t i = 0; i < feedback.size(); ++i) {

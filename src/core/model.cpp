@@ -67,6 +67,15 @@ Model::Model(ModelDescription description) : description_(std::move(description)
       throw MorphError(where + "string '" + s.name + "': length variable '" + s.length_variable +
                        "' is not a kinematic variable");
     string_length_index_.push_back(num_dynamic_ + li);
+    if (!std::isfinite(s.min_tension) || s.min_tension < 0)
+      throw MorphError(where + "string '" + s.name + "': min_tension must be a finite tension >= 0 N");
+  }
+  for (const RigLimit& limit : description_.rig_limits) {
+    if (findIndex(description_.kinematic_variables, limit.variable) < 0)
+      throw MorphError(where + "rig limit on '" + limit.variable + "': not a kinematic variable");
+    if (std::isnan(limit.lower) || std::isnan(limit.upper) || !(limit.lower < limit.upper) ||
+        limit.lower == std::numeric_limits<double>::infinity() || limit.upper == -std::numeric_limits<double>::infinity())
+      throw MorphError(where + "rig limit on '" + limit.variable + "': needs lower < upper (m)");
   }
   if (description_.rest_configuration.size() != 0 &&
       description_.rest_configuration.size() != numConfiguration())

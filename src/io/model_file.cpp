@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <functional>
 #include <vector>
@@ -31,6 +32,17 @@ Matrix3 rotation(const urdf::Rotation& r) { return Eigen::Quaterniond(r.w, r.x, 
 Vector3 yamlVector3(const YAML::Node& node, const std::string& where) {
   if (!node || !node.IsSequence() || node.size() != 3) throw MorphError(where + ": must be [x, y, z]");
   return Vector3(node[0].as<double>(), node[1].as<double>(), node[2].as<double>());
+}
+
+double yamlNumber(const YAML::Node& node, const std::string& where) {
+  double value = 0.0;
+  try {
+    value = node.as<double>();
+  } catch (const YAML::Exception&) {
+    throw MorphError(where + ": not a number");
+  }
+  if (!std::isfinite(value)) throw MorphError(where + ": must be finite");
+  return value;
 }
 
 /// Bodies below `link` in depth-first order (parents first).
@@ -155,7 +167,21 @@ ModelDescription loadModelDescription(const std::string& yaml_path) {
         else st.anchor_variables[a] = text;
       }
       st.length_variable = s["length"].as<std::string>();
+      if (s["min_tension"]) st.min_tension = yamlNumber(s["min_tension"], at + ".min_tension");
       d.strings.push_back(st);
+    }
+    if (const YAML::Node limits = root["rig_limits"]) {
+      if (!limits.IsMap()) throw MorphError(where + ": rig_limits: must map kinematic variables to [lower, upper] (m)");
+      for (const auto& kv : limits) {
+        RigLimit limit;
+        limit.variable = kv.first.as<std::string>();
+        const std::string at = where + ": rig_limits." + limit.variable;
+        if (!kv.second.IsSequence() || kv.second.size() != 2)
+          throw MorphError(at + ": must be [lower, upper] (m; null for no bound)");
+        if (!kv.second[0].IsNull()) limit.lower = yamlNumber(kv.second[0], at + "[0]");
+        if (!kv.second[1].IsNull()) limit.upper = yamlNumber(kv.second[1], at + "[1]");
+        d.rig_limits.push_back(limit);
+      }
     }
     // The model checks names and topology; then the rest pose.
     const Model nominal_model(d);

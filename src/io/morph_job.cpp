@@ -231,6 +231,13 @@ MorphConfig configFromYaml(const std::string& model_name, const YAML::Node& root
                                    ? diagonalWeights(model, root["regulator_weights"], path + ": regulator_weights", nullptr)
                                    : config.weights;
     if (root["cost_terms"]) config.cost_terms = costTerms(model, root["cost_terms"], path + ": cost_terms", config.terminal_scale);
+    if (root["strings"]) {
+      const std::string mode = root["strings"].as<std::string>();
+      if (mode != "taut" && mode != "bilateral")
+        throw MorphError(path + ": strings: must be 'taut' (they only pull: tension >= each string's min_tension) or "
+                         "'bilateral' (they may push: the paper's problem), not '" + mode + "'");
+      config.taut_strings = mode == "taut";
+    }
     if (root["lead_in"]) config.lead_in = finiteWeight(root["lead_in"], path + ": lead_in", 0.0);
     if (root["output_rate"]) config.output_rate = root["output_rate"].as<double>();
     if (!(config.output_rate > 0 && std::isfinite(config.output_rate))) throw MorphError(path + ": output_rate must be > 0");
@@ -383,7 +390,8 @@ SourceMotion readSourceMotion(const std::string& path, const std::string& config
 }
 
 std::string unsmoothedSourceHint(const MorphConfig& config, const SolverResult& result) {
-  const bool stalled = result.status == SolverStatus::kLineSearchFailed || result.status == SolverStatus::kIterationLimit;
+  const bool stalled = result.status == SolverStatus::kLineSearchFailed || result.status == SolverStatus::kIterationLimit ||
+                       result.status == SolverStatus::kConstraintsViolated;
   if (!stalled || config.source_smoothing_hz > 0) return {};
   return " (the source is not smoothed: if it is noisy, e.g. motion capture, set source_smoothing_hz in the "
          "config, e.g. 5)";
@@ -409,6 +417,8 @@ MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& re
   problem.model = config.model;
   problem.desired = std::make_shared<const DesiredTrajectory>(model, motion.times, configurations);
   problem.cost = buildCostModel(config);
+  auto constraints = std::make_shared<ConstraintSet>(modelConstraints(model, config.taut_strings));
+  if (!constraints->empty()) problem.constraints = std::move(constraints);
   problem.regulator = config.regulator_weights;
   problem.start_time = motion.times.front();
   problem.end_time = motion.times.back();
@@ -535,6 +545,15 @@ SampledResult sampleResult(const MorphProblem& problem, const TrajectoryPair& tr
       }
     }
   }
+  // The strings and rig limits between the samples too (inputs linear between them).
+  const ConstraintSet limits = modelConstraints(model, true);
+  const ConstraintReport report = checkConstraints(model, limits, trajectory.x, trajectory.u, 4);
+  s.taut_strings = problem.constraints && problem.constraints->min_tension.size() > 0;
+  s.string_min_tension = limits.min_tension;
+  s.least_tension = report.least_tension;
+  s.least_tension_time = report.least_tension_time;
+  s.below_min_tension_intervals = report.below_min_tension;
+  s.rig_limit_margin = report.bound_margin;
   s.rms_position_error = (squared / n).cwiseSqrt();
   s.rms_orientation_error = (angle_squared / n).cwiseSqrt();
   s.rms_point_error = (point_squared / n).cwiseSqrt();

@@ -157,6 +157,32 @@ void writeDesiredCsv(const std::string& path, const Model& model, const SampledR
   writeFileAtomically(path, out.str());
 }
 
+std::string stringsSummary(const Model& model, const SampledResult& s) {
+  if (model.numStrings() == 0 || s.least_tension.size() == 0) return "";
+  std::string text = std::string("strings ") + (s.taut_strings ? "taut" : "bilateral") + ": ";
+  char part[200];
+  bool below = false;
+  for (int k = 0; k < model.numStrings(); ++k) {
+    if (s.below_min_tension_intervals[k].empty()) continue;
+    const auto& intervals = s.below_min_tension_intervals[k];
+    std::snprintf(part, sizeof part, "%s'%s' below its min_tension %g N over %zu interval%s from %.3f s to %.3f s (least %.4g N at %.3f s)",
+                  below ? "; " : "", model.stringNames()[k].c_str(), s.string_min_tension[k], intervals.size(),
+                  intervals.size() == 1 ? "" : "s", intervals.front().first, intervals.back().second, s.least_tension[k],
+                  s.least_tension_time[k]);
+    text += part;
+    below = true;
+  }
+  if (below) return text;
+  int nearest = 0;
+  for (int k = 1; k < model.numStrings(); ++k)
+    if (s.least_tension[k] - s.string_min_tension[k] < s.least_tension[nearest] - s.string_min_tension[nearest])
+      nearest = k;
+  std::snprintf(part, sizeof part, "every tension at or above its min_tension; nearest: '%s' %.4g N at %.3f s (min_tension %g N)",
+                model.stringNames()[nearest].c_str(), s.least_tension[nearest], s.least_tension_time[nearest],
+                s.string_min_tension[nearest]);
+  return text + part;
+}
+
 void writeReportJson(const std::string& path, const Model& model, const std::string& source, const SolverResult& r,
                      const SampledResult& s) {
   std::ostringstream j;
@@ -168,6 +194,11 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
   j << "  \"status\": " << jsonString(toString(r.status)) << ",\n";
   j << "  \"message\": " << jsonString(r.message) << ",\n";
   j << "  \"final_cost\": " << jsonNumber(r.cost) << ",\n";
+  j << "  \"strings_mode\": " << jsonString(s.taut_strings ? "taut" : "bilateral") << ",\n";
+  j << "  \"objective\": " << jsonNumber(r.objective()) << ",\n";
+  j << "  \"constraint_cost\": " << jsonNumber(r.constraint_cost) << ",\n";
+  j << "  \"barrier\": {\"phases\": " << r.barrier_phases << ", \"weight\": " << jsonNumber(r.barrier_weight)
+    << ", \"relaxation\": " << jsonNumber(r.barrier_relaxation) << "},\n";
   j << "  \"initial_guess\": " << jsonString(r.initial_guess) << ",\n";
   j << "  \"wall_time_s\": " << jsonNumber(r.wall_time_s) << ",\n";
   j << "  \"horizon_s\": " << jsonNumber(s.times.back() - s.times.front()) << ",\n";
@@ -205,12 +236,21 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
   j << "\n  },\n  \"strings\": [";
   for (int k = 0; k < model.numStrings(); ++k) {
     j << (k ? "," : "") << "\n    {\"name\": " << jsonString(model.stringNames()[k])
-      << ", \"min_tension_n\": " << jsonNumber(s.tensions.col(k).minCoeff())
+      << ", \"min_tension_n\": " << jsonNumber(s.string_min_tension[k])
+      << ", \"least_tension_n\": " << jsonNumber(s.least_tension[k])
+      << ", \"least_tension_time_s\": " << jsonNumber(s.least_tension_time[k])
+      << ", \"below_min_tension_s\": " << jsonIntervals(s.below_min_tension_intervals[k])
       << ", \"max_tension_n\": " << jsonNumber(s.tensions.col(k).maxCoeff())
       << ", \"pushing_intervals_s\": " << jsonIntervals(s.pushing_intervals[k])
       << ", \"min_leverage\": " << jsonNumber(s.min_string_leverage[k])
       << ", \"min_leverage_time_s\": " << jsonNumber(s.min_string_leverage_time[k]) << "}";
   }
+  j << "\n  ],\n  \"rig_limits\": [";
+  const std::vector<RigLimit>& limits = model.description().rig_limits;
+  for (size_t k = 0; k < limits.size(); ++k)
+    j << (k ? "," : "") << "\n    {\"variable\": " << jsonString(limits[k].variable)
+      << ", \"lower_m\": " << jsonNumber(limits[k].lower) << ", \"upper_m\": " << jsonNumber(limits[k].upper)
+      << ", \"least_margin_m\": " << jsonNumber(s.rig_limit_margin[static_cast<int>(k)]) << "}";
   j << "\n  ],\n  \"history\": [";
   for (size_t i = 0; i < r.history.size(); ++i) {
     const IterationReport& h = r.history[i];
@@ -218,7 +258,8 @@ void writeReportJson(const std::string& path, const Model& model, const std::str
       << ", \"descent\": " << jsonNumber(h.descent) << ", \"method\": " << jsonString(toString(h.method))
       << ", \"step\": " << jsonNumber(h.step) << ", \"line_search_trials\": " << h.line_search_trials
       << ", \"trial_tolerance\": " << jsonNumber(h.trial_tolerance)
-      << ", \"elapsed_s\": " << jsonNumber(h.elapsed_s);
+      << ", \"elapsed_s\": " << jsonNumber(h.elapsed_s) << ", \"barrier_phase\": " << h.barrier_phase
+      << ", \"barrier_weight\": " << jsonNumber(h.barrier_weight);
     if (!h.note.empty()) j << ", \"note\": " << jsonString(h.note);
     j << "}";
   }

@@ -104,7 +104,10 @@ Cost::Cost(const Model& model, std::shared_ptr<const CostModel> cost, const Desi
   state_diagonal_.setZero(nx);
   input_diagonal_.setZero(nu);
   terminal_diagonal_.setZero(nx);
-  for (const auto& term : cost_->terms) tensions_ |= term->dependsOnTensions();
+  for (const auto& term : cost_->terms) {
+    tensions_ |= term->dependsOnTensions();
+    constraint_terms_ |= term->isConstraint();
+  }
   constant_ = true;
   for (const auto& term : cost_->terms) {
     Vector s = Vector::Zero(nx), i = Vector::Zero(nu);
@@ -123,6 +126,19 @@ double Cost::running(double t, const Vector& x, const Vector& u) {
   double sum = 0.0;
   for (const auto& term : cost_->terms)
     if (const double w = runningWeight(*term, t); w != 0.0) sum += w * term->value(data_);
+  return sum;
+}
+
+double Cost::running(double t, const Vector& x, const Vector& u, double& constraint_part) {
+  data_.at(t, x, u);
+  double sum = 0.0;
+  constraint_part = 0.0;
+  for (const auto& term : cost_->terms)
+    if (const double w = runningWeight(*term, t); w != 0.0) {
+      const double value = w * term->value(data_);
+      sum += value;
+      if (term->isConstraint()) constraint_part += value;
+    }
   return sum;
 }
 

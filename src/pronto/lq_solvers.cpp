@@ -109,9 +109,9 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
     iterate_.x.evaluate(times[k], states.col(k));
     iterate_.u.evaluate(times[k], inputs.col(k));
   }
-  // A cost on the tensions reads them and their Jacobian from the same table.
+  // A cost on the tensions reads their Jacobian from the same table.
   const int ns = cost_.dependsOnTensions() ? model.numStrings() : 0;
-  Matrix rows(nd * (nx + nu) + ns * (nx + nu + 1), count);
+  Matrix rows(nd * (nx + nu) + ns * (nx + nu), count);
   parallelFor(count, threads, [&](int first, int stride) {
     ModelData data(model);
     for (int k = first; k < count; k += stride) {
@@ -121,7 +121,6 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
       Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nu, nd) = data.B.middleRows(nq, nd).transpose();
       if (ns == 0) continue;
       Eigen::Map<Matrix>(rows.col(k).data() + nd * (nx + nu), ns, nx + nu) = data.tension_jacobian;
-      rows.col(k).tail(ns) = data.tension;
     }
   });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
@@ -132,6 +131,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
   b_full_ = Matrix::Zero(nx, nu);
   b_full_.bottomRows(nu).setIdentity();
   buffer_.setZero(linearization_table_.dimension());
+  if (ns > 0) tension_data_.emplace(model);
 }
 
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
@@ -140,7 +140,7 @@ LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, con
       cost_derivatives_time_{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()},
       spacing_(other.spacing_),
       linearization_table_(other.linearization_table_), buffer_(other.buffer_), a_full_(other.a_full_),
-      b_full_(other.b_full_), newton_(other.newton_) {}
+      b_full_(other.b_full_), newton_(other.newton_), tension_data_(other.tension_data_) {}
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
@@ -149,6 +149,9 @@ void LocalModel::at(double t) {
   linearization_table_.evaluate(t, buffer_);
   full_current_ = false;
   if (cost_.dependsOnTensions()) {
+    // The tensions themselves exactly (a barrier on them turns sharply where they near
+    // their limit: an interpolated tension moves it), their Jacobian from the table.
+    computeDynamics(*problem_.model, *tension_data_, x, u);
     cost_.runningGradient(t, x, u, tensions(), tensionJacobian(), a, b);
   } else {
     cost_.runningGradient(t, x, u, a, b);
@@ -156,10 +159,6 @@ void LocalModel::at(double t) {
   cached_time_ = t;
 }
 
-Eigen::Map<const Vector> LocalModel::tensions() const {
-  const int ns = problem_.model->numStrings();
-  return Eigen::Map<const Vector>(buffer_.data() + buffer_.size() - ns, ns);
-}
 
 Eigen::Map<const Matrix> LocalModel::tensionJacobian() const {
   const Model& model = *problem_.model;

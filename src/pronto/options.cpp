@@ -97,6 +97,13 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"trial_tolerance_factor", setter(o.trial_tolerance_factor)},
             {"loosest_trial_tolerance", setter(o.loosest_trial_tolerance)},
             {"threads", setter(o.threads)},
+            {"barrier_weight_start", setter(o.barrier_weight_start)},
+            {"barrier_weight_end", setter(o.barrier_weight_end)},
+            {"barrier_relaxation_start", setter(o.barrier_relaxation_start)},
+            {"barrier_reduction", setter(o.barrier_reduction)},
+            {"barrier_phase_tolerance", setter(o.barrier_phase_tolerance)},
+            {"barrier_extra_phases", setter(o.barrier_extra_phases)},
+            {"barrier_final_margin", setter(o.barrier_final_margin)},
             {"state_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.state_integration, w); }},
             {"riccati_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.riccati_integration, w); }},
             {"regulator_integration", [&o](const YAML::Node& n, const std::string& w) { applyIntegration(n, o.regulator_integration, w); }},
@@ -132,6 +139,17 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (o.newton_regularization_retries < 0) throw MorphError(where + ".newton_regularization_retries: must be >= 0");
   if (!(o.newton_regularization_first > 0)) throw MorphError(where + ".newton_regularization_first: must be > 0");
   if (!(o.newton_regularization_segment > 0)) throw MorphError(where + ".newton_regularization_segment: must be > 0");
+  if (!(o.barrier_weight_start > 0) || !(o.barrier_weight_end > 0) || !(o.barrier_weight_end <= o.barrier_weight_start) ||
+      !std::isfinite(o.barrier_weight_start))
+    throw MorphError(where + ": barrier weights must be finite with 0 < barrier_weight_end <= barrier_weight_start");
+  if (!(o.barrier_relaxation_start > 0) || !std::isfinite(o.barrier_relaxation_start))
+    throw MorphError(where + ".barrier_relaxation_start: must be > 0");
+  if (!(o.barrier_reduction > 0 && o.barrier_reduction < 1))
+    throw MorphError(where + ".barrier_reduction: must be in (0, 1)");
+  if (!(o.barrier_phase_tolerance > 0)) throw MorphError(where + ".barrier_phase_tolerance: must be > 0");
+  if (!(o.barrier_final_margin >= 0) || !std::isfinite(o.barrier_final_margin))
+    throw MorphError(where + ".barrier_final_margin: must be a finite margin >= 0");
+  if (o.barrier_extra_phases < 0) throw MorphError(where + ".barrier_extra_phases: must be >= 0");
   if (!(o.regulator_state_scale > 0 && o.regulator_input_scale > 0))
     throw MorphError(where + ": regulator scales must be > 0");
 }

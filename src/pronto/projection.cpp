@@ -40,11 +40,13 @@ class ClosedLoop : public OdeSystem {
     if (gain_) jac.noalias() -= data_.B * k_;
     return true;
   }
-  int quadratureDimension() const override { return 1; }
+  // The cost, and apart the constraints' barrier part if there is one.
+  int quadratureDimension() const override { return cost_.hasConstraintTerms() ? 2 : 1; }
   bool quadrature(double t, const Vector& x, Vector& integrand) override {
     inputAt(t, x);
-    integrand.resize(1);
-    integrand[0] = cost_.running(t, x, u_);
+    integrand.resize(quadratureDimension());
+    if (integrand.size() == 1) integrand[0] = cost_.running(t, x, u_);
+    else integrand[0] = cost_.running(t, x, u_, integrand[1]);
     return true;
   }
   bool hasProjection() const override { return model_.numStrings() > 0; }
@@ -109,11 +111,13 @@ class SampledTracking : public OdeSystem {
     jac = data_.A;
     return true;
   }
-  int quadratureDimension() const override { return 1; }
+  int quadratureDimension() const override { return cost_.hasConstraintTerms() ? 2 : 1; }
   bool quadrature(double t, const Vector& x, Vector& integrand) override {
     const double s = fraction(t);
-    integrand.resize(1);
-    integrand[0] = cost_.running(t, x, (1.0 - s) * u_k_ + s * u_next_);
+    integrand.resize(quadratureDimension());
+    u_ = (1.0 - s) * u_k_ + s * u_next_;
+    if (integrand.size() == 1) integrand[0] = cost_.running(t, x, u_);
+    else integrand[0] = cost_.running(t, x, u_, integrand[1]);
     return true;
   }
   bool hasProjection() const override { return model_.numStrings() > 0; }
@@ -146,7 +150,7 @@ class SampledTracking : public OdeSystem {
   const FeedbackGain& gain_;
   Cost cost_;
   ModelData data_;
-  Vector u_k_, u_next_;
+  Vector u_k_, u_next_, u_;
   double t_k_ = 0.0, t_next_ = 1.0;
   Matrix k_;
 };
@@ -172,6 +176,7 @@ ProjectionOutcome projectOntoSampledInputs(const MorphProblem& problem, const Tr
   }
   out.trajectory.u = std::move(system.u_out);
   out.cost = run.quadrature[0] + system.cost().terminal(run.final_state);
+  if (run.quadrature.size() > 1) out.constraint_cost = run.quadrature[1];
   return out;
 }
 
@@ -190,6 +195,7 @@ ProjectionOutcome project(const MorphProblem& problem, const Curve& curve, const
   }
   out.trajectory.u = std::move(system.u_out_);
   out.cost = run.quadrature[0] + system.cost().terminal(run.final_state);
+  if (run.quadrature.size() > 1) out.constraint_cost = run.quadrature[1];
   if (!std::isfinite(out.cost)) {
     out.ok = false;
     out.message = "projection: the cost is not finite";

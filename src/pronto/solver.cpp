@@ -26,6 +26,7 @@ const char* toString(SolverStatus status) {
     case SolverStatus::kCancelled: return "cancelled";
     case SolverStatus::kFailed: return "failed";
     case SolverStatus::kTimeLimit: return "time_limit";
+    case SolverStatus::kConstraintsViolated: return "constraints_violated";
   }
   return "unknown";
 }
@@ -116,6 +117,15 @@ class SolveRun {
   /// The iterations (run()); anything that throws on the way (dynamics that cannot be
   /// evaluated along an iterate, memory) ends the solve as failed with what it said and
   /// the best admissible iterate so far, not resampled.
+  /// A warm start: `initial` is an admissible trajectory, projected with this gain about
+  /// it (so it stays where it is on an unstable model; nullptr: open loop).
+  void startWithGain(const FeedbackGain* gain) { start_gain_ = gain; }
+  /// The intermediate phase of a continuation: the result is the optimizer's own iterate,
+  /// not resampled onto sampled inputs.
+  void skipResampling() { resample_ = false; }
+  /// The regulator of the last iterate, if one was built (after solve()).
+  std::optional<FeedbackGain> takeRegulator() { return std::move(regulated_); }
+
   SolverResult solve(const TrajectoryPair& initial) {
     try {
       return run(initial);
@@ -124,7 +134,8 @@ class SolveRun {
       result_.message = std::string("the solve failed after ") + std::to_string(result_.iterations) +
                         " iterations: " + e.what() +
                         (result_.trajectory.x.empty() ? "" : " (the result is the best admissible iterate so far)");
-      result_.continuous_cost = result_.cost;
+      result_.continuous_cost = result_.cost - constraint_cost_;
+      splitConstraintCost();
       result_.wall_time_s = elapsed();
       return std::move(result_);
     }
@@ -210,6 +221,11 @@ class SolveRun {
     return true;
   }
 
+  /// result_.cost becomes the tracking part of the objective, constraint_cost the rest.
+  void splitConstraintCost() {
+    result_.constraint_cost = constraint_cost_;
+    result_.cost -= constraint_cost_;
+  }
   /// The solve's end: status and message, and the best iterate resampled onto inputs
   /// linear between the samples (as the results are read), unless cancelled.
   void finish(SolverStatus status, const std::string& message);
@@ -265,6 +281,9 @@ class SolveRun {
   // The relative tolerance result_.cost was integrated at: an accepted trial's (looser far
   // from the optimum), or the state tolerance.
   double iterate_tolerance_ = 0.0;
+  double constraint_cost_ = 0.0;  // the constraints' barrier part of result_.cost
+  const FeedbackGain* start_gain_ = nullptr;  // startWithGain
+  bool resample_ = true;
   double running_curvature_ = 0.0, terminal_curvature_ = 0.0;  // tr(H) / 2 (costResolution)
   double cost_floor_ = 0.0;      // the cost's absolute resolution (see the constructor)
   double resolved_tolerance_ = 0.0;  // the larger absolute tolerance of projections and LQ solves
@@ -316,10 +335,10 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
   }
   if (!result_.initial_guess_failure.empty())
     result_.message += " (initial guess: the given curve; " + result_.initial_guess_failure + ")";
-  result_.continuous_cost = result_.cost;
+  result_.continuous_cost = result_.cost - constraint_cost_;
   if ((status == SolverStatus::kCancelled || status == SolverStatus::kTimeLimit) && !result_.trajectory.x.empty()) {
     result_.message += kPromptStop;
-  } else if (!result_.trajectory.x.empty()) {
+  } else if (!result_.trajectory.x.empty() && resample_) {
     // Report with inputs linear between the samples, as the results are read.
     SolverOptions output = options_;
     output.regulator_state_scale = options_.output_regulator_state_scale;
@@ -345,6 +364,7 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
                                    costResolution(options_.output_integration.absolute_tolerance)) {
       result_.trajectory = std::move(sampled.trajectory);
       result_.cost = sampled.cost;
+      constraint_cost_ = sampled.constraint_cost;
     } else {
       char drift[160] = "";
       if (lq.ok && sampled.ok)
@@ -355,6 +375,7 @@ void SolveRun::finish(SolverStatus status, const std::string& message) {
           " (inputs not resampled: " + (!lq.ok ? lq.message : !sampled.ok ? sampled.message : drift) + ")";
     }
   }
+  splitConstraintCost();
   result_.wall_time_s = elapsed();
 }
 
@@ -371,7 +392,7 @@ bool SolveRun::startFrom(const TrajectoryPair& initial) {
   }
   if (result_.initial_guess.empty()) {
     const Curve initial_curve{&initial.x, &initial.u};
-    first = project(problem_, initial_curve, nullptr, options_, integrator_, cancel_);
+    first = project(problem_, initial_curve, start_gain_, options_, integrator_, cancel_);
     result_.initial_guess = "given";
   }
   if (!first.ok) {
@@ -380,6 +401,7 @@ bool SolveRun::startFrom(const TrajectoryPair& initial) {
   }
   result_.trajectory = std::move(first.trajectory);
   result_.cost = first.cost;
+  constraint_cost_ = first.constraint_cost;
   return false;
 }
 
@@ -862,6 +884,7 @@ SearchEnd SolveRun::lineSearch() {
     linearized_.reset();  // it refers to the iterate being replaced
     result_.trajectory = std::move(base_projection->trajectory);
     result_.cost = base_projection->cost;
+    constraint_cost_ = base_projection->constraint_cost;
     iterate_tolerance_ = options_.state_integration.relative_tolerance;
     return SearchEnd::kRepeat;
   }
@@ -993,15 +1016,186 @@ void SolveRun::acceptStep(int iteration) {
   if (!keep_regulator) regulated_.reset();
   result_.trajectory = std::move(accepted_.trajectory);
   result_.cost = accepted_.cost;
+  constraint_cost_ = accepted_.constraint_cost;
   iterate_tolerance_ = report_.trial_tolerance;
   result_.iterations = iteration + 1;
 }
 
 }  // namespace
 
+namespace {
+/// The solve ended where no further phase can help (cancel, time, no budget). A phase
+/// that failed (no descent direction, dynamics that could not be evaluated) still leaves
+/// an admissible iterate that the next phase may start from.
+bool finalStatus(SolverStatus status) {
+  return status == SolverStatus::kCancelled || status == SolverStatus::kTimeLimit ||
+         status == SolverStatus::kIterationLimit;
+}
+
+/// "tension of 'string' >= 0.1 N: 0.03 N at 1.25 s" for the least margin of a report.
+std::string describeViolation(const Model& model, const ConstraintSet& set, const ConstraintReport& report) {
+  if (report.least_constraint < 0) return "";
+  char text[160];
+  const int j = report.least_constraint;
+  if (j < set.min_tension.size())
+    std::snprintf(text, sizeof text, ": %.4g N at %.3f s", report.least_tension[j], report.least_tension_time[j]);
+  else
+    std::snprintf(text, sizeof text, ": %.4g of its range outside at %.3f s", -report.least_margin, report.least_time);
+  return set.describe(model, j) + text;
+}
+}  // namespace
+
 SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationCallback& callback,
                                  const std::atomic<bool>* cancel) {
-  return SolveRun(problem_, options_, callback, cancel).solve(initial);
+  if (!problem_.constraints || problem_.constraints->empty())
+    return SolveRun(problem_, options_, callback, cancel).solve(initial);
+  return solveConstrained(initial, callback, cancel);
+}
+
+// The barrier continuation (SolverOptions::barrier_*): the unconstrained optimum first;
+// if it violates a constraint, phases of decreasing eps and delta, each a PRONTO solve
+// warm-started from the last phase's iterate with the regulator about it.
+SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const IterationCallback& callback,
+                                            const std::atomic<bool>* cancel) const {
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  const Model& model = *problem_.model;
+  const ConstraintSet& set = *problem_.constraints;
+  std::vector<IterationReport> history;
+  int iterations = 0;
+  double phase_weight = 0.0, phase_start_s = 0.0;
+  int phase_number = 0;
+  std::string phase_note;  // said in the first report of a barrier phase
+  const auto renumber = [&](IterationReport& report) {
+    if (report.iteration == 0 && !phase_note.empty())
+      report.note = report.note.empty() ? phase_note : phase_note + "; " + report.note;
+    report.iteration += iterations;
+    report.barrier_weight = phase_weight;
+    report.barrier_phase = phase_number;
+    report.elapsed_s += phase_start_s;
+  };
+  const IterationCallback relay = [&](const IterationReport& report) {
+    if (!callback) return;
+    IterationReport shifted = report;
+    renumber(shifted);
+    callback(shifted);
+  };
+  // A phase's history joins the solve's, numbered on.
+  const auto absorb = [&](SolverResult& phase) {
+    for (IterationReport report : phase.history) {
+      renumber(report);
+      history.push_back(report);
+    }
+    iterations += phase.iterations;
+  };
+
+  SolveRun unconstrained(problem_, options_, relay, cancel);
+  SolverResult result = unconstrained.solve(initial);
+  const std::string initial_guess = result.initial_guess, initial_failure = result.initial_guess_failure;
+  absorb(result);
+  result.constraint_report = checkConstraints(model, set, result.trajectory.x, result.trajectory.u);
+  std::optional<FeedbackGain> gain = unconstrained.takeRegulator();
+  if (!result.constraint_report.feasible() && !finalStatus(result.status) && !result.trajectory.x.empty()) {
+    const double horizon = std::max(problem_.end_time - problem_.start_time, 1e-9);
+    const double scale = std::max(std::abs(result.cost), 1e-12) / (horizon * set.count());
+    const double eps_end = options_.barrier_weight_end * scale;
+    double eps = options_.barrier_weight_start * scale;
+    double delta = options_.barrier_relaxation_start;
+    std::shared_ptr<ConstraintShift> shift;  // none until the final weight leaves a violation
+    double last_violation = std::numeric_limits<double>::infinity();
+    bool stiffened = false, may_stiffen = true;
+    TrajectoryPair iterate = std::move(result.trajectory);
+    int extra = 0;
+    for (int phase = 1;; ++phase) {
+      const bool last = eps <= eps_end * (1.0 + 1e-12);
+      MorphProblem barrier_problem = problem_;
+      auto cost = std::make_shared<CostModel>(*problem_.cost);
+      cost->terms.push_back(makeConstraintBarrier(model, problem_.constraints, eps, delta, shift));
+      barrier_problem.cost = cost;
+      SolverOptions options = options_;
+      options.max_iterations = std::max(options_.max_iterations - iterations, 0);
+      options.tolerance = last ? options_.tolerance : std::max(options_.barrier_phase_tolerance, options_.tolerance);
+      options.initial_guess = "given";
+      options.steepest_iterations = 0;
+      // The barrier turns sharply where a margin nears zero: every linearization at the
+      // fine spacing.
+      options.far_linearization_spacing = options_.linearization_spacing;
+      if (options_.max_wall_time > 0) options.max_wall_time = std::max(options_.max_wall_time - elapsed(), 1e-3);
+      phase_weight = eps;
+      phase_number = phase;
+      phase_start_s = elapsed();
+      char note[200];
+      std::snprintf(note, sizeof note, "constraints: barrier phase %d, eps %.3g, delta %.3g%s", phase, eps, delta,
+                    shift ? ", with the margins asked back" : "");
+      phase_note = note;
+      SolveRun run(barrier_problem, options, relay, cancel);
+      run.startWithGain(gain ? &*gain : nullptr);
+      if (!last) run.skipResampling();
+      result = run.solve(iterate);
+      absorb(result);
+      result.barrier_phases = phase;
+      result.barrier_weight = eps;
+      result.barrier_relaxation = delta;
+      result.constraint_report = checkConstraints(model, set, result.trajectory.x, result.trajectory.u);
+      if (finalStatus(result.status) || result.trajectory.x.empty()) break;
+      const bool feasible = result.constraint_report.feasible();
+      if (last && feasible && result.converged()) break;
+      if (eps <= eps_end * (1.0 + 1e-12) && ++extra > options_.barrier_extra_phases) {
+        if (!feasible) {
+          result.status = SolverStatus::kConstraintsViolated;
+          result.message = "a constraint is not met: " + describeViolation(model, set, result.constraint_report) +
+                           " (the result is the best admissible trajectory; " + result.message + ")";
+        }
+        break;
+      }
+      iterate = std::move(result.trajectory);
+      gain = run.takeRegulator();
+      if (!last) {
+        eps = std::max(eps * options_.barrier_reduction, eps_end);
+        delta *= options_.barrier_reduction;
+        // Feasible: the exact log barrier from here on (delta below every margin).
+        const double inside = result.constraint_report.least_margin;
+        if (inside > 0) delta = std::min(delta, 0.5 * inside);
+      }
+      // Still infeasible at the final weight: ask for the penalty's yield back where it
+      // was seen (a new table each time: the terms of earlier phases keep theirs).
+      if (!feasible && last) {
+        // ... and stiffen the penalty where the violation does not fall fast.
+        // (A shift s stands for the multiplier s eps / delta^2: it keeps it.)
+        // A stiffer penalty that made the line search fail is taken back, and the penalty
+        // is not stiffened again.
+        const double violation = -result.constraint_report.least_margin;
+        auto raised = shift ? std::make_shared<ConstraintShift>(*shift) : std::make_shared<ConstraintShift>();
+        if (!shift) {
+          raised->times = problem_.grid;
+          raised->values.setConstant(set.count(), static_cast<int>(problem_.grid.size()), options_.barrier_final_margin);
+        }
+        if (stiffened && result.status == SolverStatus::kLineSearchFailed) {
+          delta *= 2.0;
+          raised->values *= 4.0;
+          may_stiffen = stiffened = false;
+        } else {
+          stiffened = may_stiffen && shift && violation > 0.25 * last_violation;
+          if (stiffened) {
+            delta *= 0.5;
+            raised->values *= 0.25;
+          }
+        }
+        last_violation = violation;
+        updateShift(model, set, iterate.x, iterate.u, options_.barrier_final_margin, *raised);
+        shift = std::move(raised);
+      }
+    }
+  }
+  if (!result.constraint_report.feasible() && result.status != SolverStatus::kConstraintsViolated)
+    result.message += "; a constraint is not met: " + describeViolation(model, set, result.constraint_report);
+  result.history = std::move(history);
+  result.iterations = iterations;
+  result.initial_guess = initial_guess;
+  result.initial_guess_failure = initial_failure;
+  result.wall_time_s = elapsed();
+  return result;
 }
 
 }  // namespace marionette_morph

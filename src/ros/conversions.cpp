@@ -1,5 +1,6 @@
 #include "marionette_morph/ros/conversions.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -225,6 +226,8 @@ StringTrajectory createStringTrajectoryMsg(const Model& model, const SampledResu
       st.length_rate = result.states(k, nq + l);
       st.length_acceleration = result.accelerations(k, l);
       st.tension = result.tensions(k, s);
+      st.min_tension = model.description().strings[s].min_tension;
+      st.tension_margin = st.tension - st.min_tension;
       st.hook = point(drawing[nb + 2 * s]);
     }
   }
@@ -362,8 +365,21 @@ int errorCodeOf(SolverStatus status) {
     case SolverStatus::kCancelled: return MorphResult::PREEMPTED;
     case SolverStatus::kFailed: return MorphResult::OPTIMIZER_FAILED;
     case SolverStatus::kTimeLimit: return MorphResult::TIME_LIMIT;
+    case SolverStatus::kConstraintsViolated: return MorphResult::CONSTRAINTS_VIOLATED;
   }
   return MorphResult::OPTIMIZER_FAILED;
+}
+
+std_msgs::ColorRGBA createTensionMarginColor(double tension_margin, double min_tension) {
+  const double full = std::max(10.0 * min_tension, 1.0);
+  const double f = std::isfinite(tension_margin) ? std::clamp(tension_margin / full, 0.0, 1.0) : 0.0;
+  std_msgs::ColorRGBA c;
+  // red (1, 0.1, 0.1) -> yellow (1, 0.85, 0.1) -> green (0.1, 0.8, 0.2)
+  c.r = static_cast<float>(f < 0.5 ? 1.0 : 1.0 - 1.8 * (f - 0.5));
+  c.g = static_cast<float>(f < 0.5 ? 0.1 + 1.5 * f : 0.85 - 0.1 * (f - 0.5));
+  c.b = static_cast<float>(f < 0.5 ? 0.1 : 0.1 + 0.2 * (f - 0.5));
+  c.a = 1.0f;
+  return c;
 }
 
 MorphResult createResultMsg(const SolverResult& result, const SampledResult& samples) {
@@ -372,6 +388,9 @@ MorphResult createResultMsg(const SolverResult& result, const SampledResult& sam
   msg.converged = result.converged();
   msg.iterations = result.iterations;
   msg.final_cost = result.cost;
+  msg.strings_mode = samples.taut_strings ? "taut" : "bilateral";
+  msg.objective = result.objective();
+  msg.constraint_cost = result.constraint_cost;
   msg.initial_guess = result.initial_guess;
   for (const IterationReport& r : result.history) msg.cost_history.push_back(r.cost);
   msg.wall_time = result.wall_time_s;

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "marionette_morph/StringSetpoints.h"
+#include "marionette_morph/ros/conversions.hpp"
 
 namespace marionette_morph {
 
@@ -204,7 +205,7 @@ void MarionetteController::publishSample(const ros::Time& now, double t) {
   auto tops = marker(p.frameId(), now, "control_points", visualization_msgs::Marker::SPHERE_LIST, 0.02,
                      color(0.2f, 0.4f, 1.0f));
   for (const StringState& s : setpoints.strings) {
-    const std_msgs::ColorRGBA c = s.tension >= 0 ? color(0.1f, 0.8f, 0.2f) : color(1.0f, 0.1f, 0.1f);
+    const std_msgs::ColorRGBA c = createTensionMarginColor(s.tension_margin, s.min_tension);
     lines.points.push_back(s.control_point);
     lines.points.push_back(s.hook);
     lines.colors.push_back(c);

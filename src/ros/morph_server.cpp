@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <fstream>
 
+#include "marionette_morph/io/result_writer.hpp"
 #include "marionette_morph/mapping/skeleton.hpp"
 #include "marionette_morph/ros/conversions.hpp"
 
@@ -241,6 +242,7 @@ void MorphServer::run(Job& job, Worker& worker) {
   const SampledResult samples = sampleResult(input.problem, result.trajectory);
   const ros::Time stamp = ros::Time::now();
   MorphResult msg = createResultMsg(result, samples);
+  if (const std::string strings = stringsSummary(model, samples); !strings.empty()) msg.message += "; " + strings;
   msg.trajectory = createAdmissibleTrajectoryMsg(model, samples, stamp, frame_id_);
   msg.desired = createDesiredTrajectoryMsg(model, samples, stamp, frame_id_);
   msg.strings = createStringTrajectoryMsg(model, samples, stamp, frame_id_);

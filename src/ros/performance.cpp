@@ -129,6 +129,8 @@ void Performance::sampleStrings(double t, std::vector<StringState>& strings) con
     out.control_point_acceleration.z = lerp(a[i].control_point_acceleration.z, b[i].control_point_acceleration.z, s);
     out.length_acceleration = lerp(a[i].length_acceleration, b[i].length_acceleration, s);
     out.tension = lerp(a[i].tension, b[i].tension, s);
+    out.min_tension = a[i].min_tension;
+    out.tension_margin = out.tension - out.min_tension;
     out.hook = lerp(a[i].hook, b[i].hook, s);
   }
 }

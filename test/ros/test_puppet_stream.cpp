@@ -8,8 +8,11 @@
 #include <tf2_ros/transform_listener.h>
 #include <visualization_msgs/MarkerArray.h>
 
+#include <cmath>
+#include <limits>
 #include <mutex>
 
+#include "marionette_morph/StringSetpoints.h"
 #include "ros_test_helpers.hpp"
 
 using namespace marionette_morph;
@@ -51,10 +54,34 @@ TEST(PuppetStream, MotionCaptureGoalIsMorphedAndStreamed) {
                                                             std::lock_guard<std::mutex> lock(mutex);
                                                             markers = *m;
                                                           });
+  // Every streamed string setpoint: its tension at least its min_tension, the margin
+  // said with it (the result's own tensions too).
+  int setpoints = 0;
+  double least_margin = std::numeric_limits<double>::infinity(), worst_margin_error = 0.0;
+  auto s3 = nh.subscribe<StringSetpoints>("/marionette_controller/string_setpoints", 100,
+                                          [&](const StringSetpointsConstPtr& m) {
+                                            std::lock_guard<std::mutex> lock(mutex);
+                                            ++setpoints;
+                                            for (const StringState& st : m->strings) {
+                                              least_margin = std::min(least_margin, st.tension_margin);
+                                              worst_margin_error = std::max(
+                                                  worst_margin_error, std::abs(st.tension - st.min_tension - st.tension_margin));
+                                            }
+                                          });
+  for (const auto& point : result->strings.points)
+    for (const StringState& st : point.strings) {
+      EXPECT_NEAR(st.min_tension, 0.1, 1e-12) << st.name;
+      EXPECT_GE(st.tension, st.min_tension) << st.name;
+    }
   ASSERT_TRUE(waitFor([&] {
     std::lock_guard<std::mutex> lock(mutex);
-    return joints.name.size() == 40 && !markers.markers.empty();
+    return joints.name.size() == 40 && !markers.markers.empty() && setpoints >= 5;
   }, 20.0)) << "the controller does not stream the puppet";
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    EXPECT_GE(least_margin, 0.0) << "a streamed tension is below its min_tension";
+    EXPECT_LT(worst_margin_error, 1e-9);
+  }
   {
     std::lock_guard<std::mutex> lock(mutex);
     EXPECT_EQ(joints.name, result->trajectory.joint_names);

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -54,6 +55,17 @@ struct StringDescription {
   std::array<std::string, 3> anchor_variables;  ///< kinematic variable per world axis, "" = constant
   Vector3 anchor_constants = Vector3::Zero();   ///< value of the constant axes (m)
   std::string length_variable;        ///< kinematic variable of the string length
+  /// The least tension the string may carry (N) when the morph keeps strings taut: a
+  /// real string goes slack at zero, and a margin keeps it from flapping.
+  double min_tension = 0.1;
+};
+
+/// The rig's reach on one kinematic variable (a control-point coordinate or a string
+/// length, m): lower <= value <= upper; an infinite bound is none.
+struct RigLimit {
+  std::string variable;
+  double lower = -std::numeric_limits<double>::infinity();
+  double upper = std::numeric_limits<double>::infinity();
 };
 
 struct ModelDescription {
@@ -62,6 +74,8 @@ struct ModelDescription {
   std::vector<BodyDescription> bodies;
   std::vector<std::string> kinematic_variables;
   std::vector<StringDescription> strings;
+  /// Optional limits of the rig (kept by the optimizer as constraints).
+  std::vector<RigLimit> rig_limits;
   /// Baumgarte rate beta (1/s) of the constraint stabilization; it only acts off the
   /// constraint manifold.
   double baumgarte_rate = 10.0;

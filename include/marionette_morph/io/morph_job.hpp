@@ -39,6 +39,10 @@ struct MorphConfig {
   /// `regulator_weights:` (same layout as `weights:`) the projection operator's base
   /// weights; `weights:` if absent.
   CostWeights regulator_weights;
+  /// `strings:` "taut" (the default: every string's tension stays at or above its
+  /// min_tension, a constraint of the optimization) or "bilateral" (strings may push,
+  /// as rods: the paper's problem). The model's rig limits hold either way.
+  bool taut_strings = true;
   SolverOptions options;
   double output_rate = 100.0;  ///< Hz: the knot grid and the result samples
   /// Hz: the source's joint values are low-pass filtered (zero phase, see
@@ -109,8 +113,8 @@ std::shared_ptr<const CostModel> buildCostModel(const MorphConfig& config);
 /// regulator weights, the rest state as initial state.
 MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& motion);
 
-/// Advice appended to the message of a solve that stalled (`line_search_failed`) or hit
-/// the iteration limit on a source the config does not smooth: noise that the desired
+/// Advice appended to the message of a solve that stalled (`line_search_failed`), hit
+/// the iteration limit or could not meet a constraint on a source the config does not smooth: noise that the desired
 /// string accelerations amplify is a common cause. Empty otherwise.
 std::string unsmoothedSourceHint(const MorphConfig& config, const SolverResult& result);
 
@@ -130,6 +134,16 @@ struct SampledResult {
   double max_loop_residual = 0.0;            ///< max |phi| over samples (m)
   /// Sample intervals [first, last] (seconds) where a string would have to push.
   std::vector<std::vector<std::pair<double, double>>> pushing_intervals;  // per string
+  /// Per string: its min_tension (N, the model's; kept by the optimizer unless the
+  /// config says `strings: bilateral`), its least tension (N) and when (s), checked at the
+  /// samples and at four points between each pair, and the intervals [first, last] (s)
+  /// of those times where it is below min_tension (empty for a performable result).
+  bool taut_strings = true;
+  Vector string_min_tension, least_tension, least_tension_time;
+  std::vector<std::vector<std::pair<double, double>>> below_min_tension_intervals;
+  /// Per rig limit of the model (ModelDescription::rig_limits order): the least distance
+  /// (m) inside it over the same times (negative: outside).
+  Vector rig_limit_margin;
   /// Per string, the least leverage over the samples and when: the norm of its loop
   /// closure's gradient in the joint variables, |d phi / d q_dyn| (m per rad; m per m for
   /// prismatic joints), the work its tension does per unit of joint motion. Near zero

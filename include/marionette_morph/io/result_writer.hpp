@@ -45,6 +45,11 @@ void writeAnimation(const std::string& path, const Model& model, const SampledRe
 void checkAnimationPath(const std::string& path);
 
 /// JSON text of a number (null for NaN or Inf) and of a string (quoted, escaped).
+/// One line on the strings for the tools: the mode, and the least tension against its
+/// min_tension of the string nearest its limit, or every string below its min_tension
+/// and when ("strings taut: least tension 0.1 N (string at 2.03 s; min_tension 0.1 N)").
+std::string stringsSummary(const Model& model, const SampledResult& samples);
+
 std::string jsonNumber(double value);
 std::string jsonString(const std::string& text);
 

@@ -116,6 +116,9 @@ class CostTerm {
   /// through addTensionGradient: the tensions' own curvature, weighted by it, is the
   /// dynamics' (the Newton table's: computeDynamicsSecondDerivatives).
   virtual bool dependsOnTensions() const { return false; }
+  /// Whether it is a constraint's barrier (constraints.hpp), not a tracking term: the
+  /// reports keep its part apart from the tracking cost.
+  virtual bool isConstraint() const { return false; }
   /// Adds scale times d(its value)/d tension to c (one entry per string).
   virtual void addTensionGradient(CostData& data, double scale, Vector& c) const {
     (void)data;
@@ -191,6 +194,10 @@ class Cost {
   Cost(const Model& model, std::shared_ptr<const CostModel> cost, const DesiredTrajectory& desired, double end_time);
 
   double running(double t, const Vector& x, const Vector& u);
+  /// The same, and the constraint terms' part of it (CostTerm::isConstraint).
+  double running(double t, const Vector& x, const Vector& u, double& constraint_part);
+  /// Whether some term is a constraint's barrier.
+  bool hasConstraintTerms() const { return constraint_terms_; }
   /// a = l_x, b = l_u.
   void runningGradient(double t, const Vector& x, const Vector& u, Vector& a, Vector& b);
   /// Gradient and Hessian of the given kind (out.lxx, lxu, luu).
@@ -237,6 +244,7 @@ class Cost {
   CostDerivatives scratch_;
   bool constant_ = false;
   bool tensions_ = false;
+  bool constraint_terms_ = false;
   Vector state_diagonal_, input_diagonal_, terminal_diagonal_;
 };
 

@@ -10,6 +10,7 @@
 
 #include <atomic>
 #include <functional>
+#include <optional>
 
 #include "marionette_morph/integration/ode.hpp"
 #include "marionette_morph/pronto/options.hpp"
@@ -79,9 +80,10 @@ class LocalModel {
   /// (after at()): computed on first use there. (A cost on the tensions: its Gauss-Newton
   /// Hessian; the tensions' curvature is in the Newton terms.)
   const CostDerivatives& costDerivatives(Hessian kind);
-  /// With a cost on the tensions (Cost::dependsOnTensions): the tensions and their
-  /// Jacobian at the current time, from the linearization table.
-  Eigen::Map<const Vector> tensions() const;
+  /// With a cost on the tensions (Cost::dependsOnTensions): the tensions at the current
+  /// time (exact, at the iterate's state and input) and their Jacobian (from the
+  /// linearization table).
+  const Vector& tensions() const { return tension_data_->tension; }
   Eigen::Map<const Matrix> tensionJacobian() const;
 
   const MorphProblem& problem() const { return problem_; }
@@ -99,6 +101,7 @@ class LocalModel {
   double spacing_;
   CubicSpline linearization_table_;
   Vector buffer_;  // at cached_time_: A's and B's dynamic rows, transposed
+  std::optional<ModelData> tension_data_;  // with a cost on the tensions: the dynamics at cached_time_
   void fillFullJacobians() const;
   mutable Matrix a_full_, b_full_;
   mutable bool full_current_ = false;  // a_full_, b_full_ are at cached_time_

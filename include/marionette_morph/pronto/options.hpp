@@ -231,6 +231,29 @@ struct SolverOptions {
   /// puppet's 1.0-1.5 s window, with the spacing, -13 %). 1, with the far spacing at
   /// most riccati_integration's max_step (as both at their 10 ms defaults), turns it off.
   double far_riccati_tolerance_scale = 10.0;
+
+  // Constraints (MorphProblem::constraints: taut strings, rig limits) by the relaxed log
+  // barrier eps int sum_j beta_delta(c_j) dt (constraints.hpp). The solve first seeks the
+  // unconstrained optimum: if that meets every constraint it is the constrained one too
+  // and the barrier never enters. Otherwise barrier phases follow, each warm-started
+  // from the last: eps runs from barrier_weight_start to barrier_weight_end (times the
+  // tracking cost per second and constraint, h / (T m): the barrier's duality gap m eps T
+  // is then that fraction of h), delta from barrier_relaxation_start (in the margins'
+  // scale: the marionette's weight, a limit's range), both times barrier_reduction per
+  // phase; delta also below half the least margin once the iterate is feasible (the
+  // exact log barrier). Phases before the last stop at barrier_phase_tolerance (relative
+  // |Dh.zeta|), the last at `tolerance`. max_iterations counts the iterations of all.
+  double barrier_weight_start = 1e-2;
+  double barrier_weight_end = 1e-5;
+  double barrier_relaxation_start = 0.1;
+  double barrier_reduction = 0.1;
+  double barrier_phase_tolerance = 1e-4;
+  /// Phases at the final weight that only lower delta, for an iterate still infeasible
+  /// there, before the solve ends saying which constraint it could not meet.
+  int barrier_extra_phases = 8;
+  /// The margin (in the margins' scale) the extra phases ask of every constraint, so that
+  /// the result, resampled onto sampled inputs, keeps them too.
+  double barrier_final_margin = 1e-3;
 };
 
 /// Whether `name` is a SolverOptions::initial_guess ("given" or "string_tracking"): the

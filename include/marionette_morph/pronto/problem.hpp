@@ -14,6 +14,7 @@
 #include "marionette_morph/core/model.hpp"
 #include "marionette_morph/integration/dense_trajectory.hpp"
 #include "marionette_morph/mapping/desired_trajectory.hpp"
+#include "marionette_morph/pronto/constraints.hpp"
 #include "marionette_morph/pronto/cost.hpp"
 
 namespace marionette_morph {
@@ -30,6 +31,9 @@ struct MorphProblem {
   std::shared_ptr<const Model> model;
   std::shared_ptr<const DesiredTrajectory> desired;
   std::shared_ptr<const CostModel> cost;
+  /// Taut strings and rig limits (null or empty: none; the solver keeps them by a
+  /// barrier: SolverOptions::barrier_*).
+  std::shared_ptr<const ConstraintSet> constraints;
   /// Base weights of the regulator Riccati (Qr, Rr, Pr before SolverOptions'
   /// regulator scales): they define the projection operator, not the optimum. Rr > 0.
   CostWeights regulator;

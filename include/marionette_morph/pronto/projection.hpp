@@ -19,6 +19,8 @@ struct ProjectionOutcome {
   bool cancelled = false;
   std::string message;  ///< why the projection failed (blow-up, integrator failure, ...)
   double cost = 0.0;
+  /// The constraints' barrier part of `cost` (0 without constraint terms).
+  double constraint_cost = 0.0;
   TrajectoryPair trajectory;
 };
 

@@ -41,6 +41,12 @@ struct IterationReport {
   /// looser while the promised decrease is large (SolverOptions::trial_tolerance_factor).
   double trial_tolerance = 0.0;
   double elapsed_s = 0.0;  ///< since solve() started
+  /// The constraints' barrier weight eps of the phase this iteration belongs to (0: the
+  /// unconstrained phase, or no constraints; SolverOptions::barrier_*).
+  double barrier_weight = 0.0;
+  /// The phase: 0 the unconstrained one, then the barrier phases 1, 2, ... (each with its
+  /// own objective: the cost falls within a phase).
+  int barrier_phase = 0;
   std::string note;        ///< why Newton fell back, if it did
   /// The regulator was the previous iteration's (SolverOptions::regulator_reuse_decrease).
   bool regulator_kept = false;
@@ -62,7 +68,18 @@ struct IterationReport {
   double line_search_s = 0.0;  ///< Armijo trials (projections)
 };
 
-enum class SolverStatus { kConverged, kIterationLimit, kLineSearchFailed, kCancelled, kFailed, kTimeLimit };
+/// kConstraintsViolated: converged as far as the barrier allows, but some constraint
+/// (a string's min_tension, a rig limit) is not met somewhere; the message says which
+/// and when, and the trajectory is the best admissible one.
+enum class SolverStatus {
+  kConverged,
+  kIterationLimit,
+  kLineSearchFailed,
+  kCancelled,
+  kFailed,
+  kTimeLimit,
+  kConstraintsViolated
+};
 const char* toString(SolverStatus status);
 
 struct SolverResult {
@@ -72,8 +89,19 @@ struct SolverResult {
   /// between the grid samples (how results are reported and replayed); after a cancel,
   /// for promptness, the iterate itself (admissible with continuous inputs).
   TrajectoryPair trajectory;
-  double cost = 0.0;             ///< cost of `trajectory`
-  double continuous_cost = 0.0;  ///< cost of the optimizer's own (continuous-input) iterate
+  /// The tracking cost of `trajectory` (the cost terms by their weights; what the
+  /// benchmarks compare), without the constraints' barrier.
+  double cost = 0.0;
+  double continuous_cost = 0.0;  ///< the same of the optimizer's own (continuous-input) iterate
+  /// With constraints (MorphProblem::constraints): the barrier's part of the objective
+  /// the last phase minimized at `trajectory` (objective = cost + constraint_cost), the
+  /// barrier's final weight eps and relaxation delta, how many barrier phases ran (0:
+  /// the unconstrained optimum met the constraints), and how `trajectory` meets them.
+  double constraint_cost = 0.0;
+  double barrier_weight = 0.0, barrier_relaxation = 0.0;
+  int barrier_phases = 0;
+  ConstraintReport constraint_report;
+  double objective() const { return cost + constraint_cost; }
   int iterations = 0;          ///< accepted steps
   /// The first iterate's origin: "given" (solve's curve) or "string_tracking"
   /// (SolverOptions::initial_guess; a failed string tracking falls back to "given").
@@ -102,6 +130,8 @@ class ProntoSolver {
   const SolverOptions& options() const { return options_; }
 
  private:
+  SolverResult solveConstrained(const TrajectoryPair& initial, const IterationCallback& callback,
+                                const std::atomic<bool>* cancel) const;
   const MorphProblem& problem_;
   SolverOptions options_;
 };

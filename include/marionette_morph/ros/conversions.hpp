@@ -6,6 +6,7 @@
 #include <XmlRpcValue.h>
 #include <ros/time.h>
 #include <sensor_msgs/JointState.h>
+#include <std_msgs/ColorRGBA.h>
 #include <trajectory_msgs/JointTrajectory.h>
 
 #include <map>
@@ -94,6 +95,11 @@ int errorCodeOf(SolverStatus status);
 
 /// The optimizer's outcome as an action result (error_code from the status; the
 /// trajectory messages are filled by the caller).
+/// A string's colour in rviz by its tension margin (N, tension - min_tension): red at or
+/// below min_tension, through yellow, to green at a margin of max(10 min_tension, 1 N)
+/// and above.
+std_msgs::ColorRGBA createTensionMarginColor(double tension_margin, double min_tension);
+
 MorphResult createResultMsg(const SolverResult& result, const SampledResult& samples);
 
 /// Back from a result to samples over the model (states, accelerations, inputs,
