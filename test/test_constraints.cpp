@@ -91,10 +91,34 @@ std::string armModelFileWith(const std::string& extra, const std::string& name) 
 
 TEST(Constraints, TheModelFileGivesMinTensionsAndRigLimitsAndNamesWhatIsWrong) {
   const ModelDescription d = loadModelDescription(armModelFileWith("rig_limits:\n  string_x: [null, 0.8]\n", "good"));
+  EXPECT_DOUBLE_EQ(d.strings[0].min_tension, 0.1);
   ASSERT_EQ(d.rig_limits.size(), 1u);
   EXPECT_EQ(d.rig_limits[0].variable, "string_x");
   EXPECT_TRUE(std::isinf(d.rig_limits[0].lower));
   EXPECT_DOUBLE_EQ(d.rig_limits[0].upper, 0.8);
+  {
+    std::ifstream in(modelFilePath("paper_arm"));
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string key = "    length: string_length\n";
+    ASSERT_NE(text.find(key), std::string::npos);
+    for (const auto& [value, expected] : std::vector<std::pair<std::string, std::string>>{{"0.3", ""}, {"-1", "min_tension"},
+                                                                                       {"heavy", "strings[0].min_tension"}}) {
+      std::string edited = text;
+      edited.replace(edited.find(key), key.size(), key + "    min_tension: " + value + "\n");
+      const std::string path = armModelFileWith("", "min_tension");
+      std::ofstream(path) << edited;
+      if (expected.empty()) {
+        EXPECT_DOUBLE_EQ(loadModelDescription(path).strings[0].min_tension, 0.3);
+        continue;
+      }
+      try {
+        loadModelDescription(path);
+        ADD_FAILURE() << value << " accepted";
+      } catch (const MorphError& e) {
+        EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+      }
+    }
+  }
   for (const auto& [extra, expected] :
        std::vector<std::pair<std::string, std::string>>{{"rig_limits:\n  string_x: 0.8\n", "rig_limits.string_x"},
                                                         {"rig_limits:\n  string_x: [0, x]\n", "rig_limits.string_x[1]"},
@@ -106,6 +130,20 @@ TEST(Constraints, TheModelFileGivesMinTensionsAndRigLimitsAndNamesWhatIsWrong) {
     } catch (const MorphError& e) {
       EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
     }
+  }
+}
+
+TEST(Constraints, ARestStateOutsideTheRigsLimitsIsRefusedBeforeAnyWork) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  ModelDescription d = config.model->description();
+  d.rig_limits.push_back({"string_x", 0.5, 0.8});  // the hanging arm's control point is at 0.072 m
+  config.model = std::make_shared<const Model>(d);
+  try {
+    buildMorphProblem(config, readSourceCsv(testing::packagePath("data/arm-fast-drop.csv")));
+    ADD_FAILURE() << "accepted";
+  } catch (const MorphError& e) {
+    EXPECT_NE(std::string(e.what()).find("string_x = 0.0719138 m, outside its rig limit [0.5, 0.8] m"), std::string::npos)
+        << e.what();
   }
 }
 
@@ -177,6 +215,32 @@ TEST(TautStrings, AnArmLoweredFasterThanItFallsPushesWhenBilateralAndStaysTautBy
       EXPECT_LT(r.history[i].cost, r.history[i - 1].cost) << "iteration " << r.history[i].iteration;
     }
   }
+}
+
+TEST(TautStrings, AStringThatCannotBeKeptTautEndsSayingSoWithTheLeastViolatingAdmissibleResult) {
+  // min_tension 3 N on an arm that weighs 0.98 N: no motion keeps it (the hanging arm's
+  // string carries 0.196 N), over the first 2.5 s of the drop.
+  MorphConfig config = loadMorphConfig("paper_arm");
+  ModelDescription d = config.model->description();
+  d.strings[0].min_tension = 3.0;
+  config.model = std::make_shared<const Model>(d);
+  config.options.max_iterations = 300;
+  config.options.barrier_extra_phases = 1;
+  SourceMotion motion = fastDrop();
+  const int n = 251;
+  motion.times.resize(n);
+  motion.positions.conservativeResize(n, Eigen::NoChange);
+  const MorphProblem problem = buildMorphProblem(config, motion);
+  const SolverResult r = solveFromRest(config, problem);
+  EXPECT_EQ(r.status, SolverStatus::kConstraintsViolated) << r.message;
+  EXPECT_NE(r.message.find("tension of 'string' >= 3 N"), std::string::npos) << r.message;
+  EXPECT_FALSE(r.converged());
+  ASSERT_FALSE(r.trajectory.x.empty());
+  const SampledResult s = sampleResult(problem, r.trajectory);
+  EXPECT_LT(s.max_loop_residual, 1e-9) << "admissible all the same";
+  EXPECT_LT(s.least_tension[0], 3.0);
+  EXPECT_FALSE(s.below_min_tension_intervals[0].empty());
+  EXPECT_GE(r.barrier_phases, 1);
 }
 
 TEST(TautStrings, TheWavingOptimumIsTautAlreadyAndTheBarrierNeverEnters) {

@@ -417,12 +417,23 @@ MorphProblem buildMorphProblem(const MorphConfig& config, const SourceMotion& re
   problem.model = config.model;
   problem.desired = std::make_shared<const DesiredTrajectory>(model, motion.times, configurations);
   problem.cost = buildCostModel(config);
-  auto constraints = std::make_shared<ConstraintSet>(modelConstraints(model, config.taut_strings));
-  if (!constraints->empty()) problem.constraints = std::move(constraints);
   problem.regulator = config.regulator_weights;
   problem.start_time = motion.times.front();
   problem.end_time = motion.times.back();
   problem.initial_state = model.restState();
+  auto constraints = std::make_shared<ConstraintSet>(modelConstraints(model, config.taut_strings));
+  for (const VariableBound& b : constraints->bounds) {
+    const double value = problem.initial_state[b.variable];
+    if (value < b.lower || value > b.upper) {
+      char text[300];
+      std::snprintf(text, sizeof text,
+                    "model '%s': its rest state has %s = %.6g m, outside its rig limit [%g, %g] m: no motion from there "
+                    "can keep it (widen rig_limits, or move the rest pose)",
+                    model.name().c_str(), model.configurationNames()[b.variable].c_str(), value, b.lower, b.upper);
+      throw MorphError(text);
+    }
+  }
+  if (!constraints->empty()) problem.constraints = std::move(constraints);
   problem.grid = uniformGrid(problem.start_time, problem.end_time, 1.0 / config.output_rate);
   problem.validate();
   return problem;

@@ -24,6 +24,17 @@ void ConstraintSet::margins(const Vector& x, const Vector& tension, Vector& c) c
   }
 }
 
+double ConstraintSet::scale(int j) const {
+  int k = static_cast<int>(min_tension.size());
+  if (j < k) return tension_scale;
+  for (const VariableBound& b : bounds) {
+    const double range = std::isfinite(b.upper - b.lower) ? b.upper - b.lower : 1.0;
+    k += std::isfinite(b.lower) + std::isfinite(b.upper);
+    if (j < k) return range;
+  }
+  return 1.0;
+}
+
 std::string ConstraintSet::describe(const Model& model, int j) const {
   const int ns = static_cast<int>(min_tension.size());
   char text[200];

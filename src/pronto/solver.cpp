@@ -1040,7 +1040,7 @@ std::string describeViolation(const Model& model, const ConstraintSet& set, cons
   if (j < set.min_tension.size())
     std::snprintf(text, sizeof text, ": %.4g N at %.3f s", report.least_tension[j], report.least_tension_time[j]);
   else
-    std::snprintf(text, sizeof text, ": %.4g of its range outside at %.3f s", -report.least_margin, report.least_time);
+    std::snprintf(text, sizeof text, ": %.4g m outside at %.3f s", -report.least_margin * set.scale(j), report.least_time);
   return set.describe(model, j) + text;
 }
 }  // namespace
@@ -1105,6 +1105,9 @@ SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const
     std::shared_ptr<ConstraintShift> shift;  // none until the final weight leaves a violation
     double last_violation = std::numeric_limits<double>::infinity();
     bool stiffened = false, may_stiffen = true;
+    // Of the phases at the final weight, the result that violates its constraints least:
+    // the one returned if none meets them.
+    std::optional<SolverResult> least_violating;
     TrajectoryPair iterate = std::move(result.trajectory);
     int extra = 0;
     for (int phase = 1;; ++phase) {
@@ -1138,14 +1141,17 @@ SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const
       result.barrier_weight = eps;
       result.barrier_relaxation = delta;
       result.constraint_report = checkConstraints(model, set, result.trajectory.x, result.trajectory.u);
+      if (last && !result.trajectory.x.empty() &&
+          (!least_violating || result.constraint_report.least_margin > least_violating->constraint_report.least_margin)) {
+        least_violating = result;
+        least_violating->history.clear();
+      }
       if (finalStatus(result.status) || result.trajectory.x.empty()) break;
       const bool feasible = result.constraint_report.feasible();
       if (last && feasible && result.converged()) break;
       if (eps <= eps_end * (1.0 + 1e-12) && ++extra > options_.barrier_extra_phases) {
         if (!feasible) {
           result.status = SolverStatus::kConstraintsViolated;
-          result.message = "a constraint is not met: " + describeViolation(model, set, result.constraint_report) +
-                           " (the result is the best admissible trajectory; " + result.message + ")";
         }
         break;
       }
@@ -1187,8 +1193,19 @@ SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const
         shift = std::move(raised);
       }
     }
+    if (!result.constraint_report.feasible() && least_violating &&
+        least_violating->constraint_report.least_margin > result.constraint_report.least_margin) {
+      const SolverStatus status = result.status;
+      result = std::move(*least_violating);
+      result.status = status;
+      result.message = "the result of barrier phase " + std::to_string(result.barrier_phases) +
+                       ", which violates its constraints least (" + result.message + ")";
+    }
   }
-  if (!result.constraint_report.feasible() && result.status != SolverStatus::kConstraintsViolated)
+  if (result.status == SolverStatus::kConstraintsViolated)
+    result.message = "a constraint is not met: " + describeViolation(model, set, result.constraint_report) +
+                     " (the result is the best admissible trajectory; " + result.message + ")";
+  else if (!result.constraint_report.feasible())
     result.message += "; a constraint is not met: " + describeViolation(model, set, result.constraint_report);
   result.history = std::move(history);
   result.iterations = iterations;

@@ -52,8 +52,11 @@ struct ConstraintSet {
   /// The scaled margins c_j at (x, u) given the strings' tensions there (any size if
   /// there is no string constraint), in order: strings, then each bound's lower, upper.
   void margins(const Vector& x, const Vector& tension, Vector& c) const;
-  /// A name for constraint j ("tension of string 'arm_l'", "string_x >= -0.5").
+  /// A name for constraint j ("tension of 'arm_l' >= 0.1 N", "string_x >= -0.5 m").
   std::string describe(const Model& model, int j) const;
+  /// The scale of constraint j's margin: N for a tension, m for a limit (its margin in
+  /// those units is c_j times this).
+  double scale(int j) const;
 };
 
 /// The constraints of a model: every string's min_tension (taut = true) and the
