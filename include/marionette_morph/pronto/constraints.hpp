@@ -14,8 +14,9 @@
 //
 // is finite and twice continuously differentiable for every c: an infeasible curve
 // (strings that push) is a valid iterate. ProntoSolver lowers eps and delta in phases
-// (SolverOptions::barrier_*) until every margin is positive and the barrier's share of
-// the objective is small. ROS-free.
+// (SolverOptions::barrier_*), and at the final weight shifts the margins where the
+// iterate still violates them (ConstraintShift), until every margin is positive.
+// ROS-free.
 #pragma once
 
 #include <limits>

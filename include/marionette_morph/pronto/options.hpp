@@ -233,16 +233,20 @@ struct SolverOptions {
   double far_riccati_tolerance_scale = 10.0;
 
   // Constraints (MorphProblem::constraints: taut strings, rig limits) by the relaxed log
-  // barrier eps int sum_j beta_delta(c_j) dt (constraints.hpp). The solve first seeks the
-  // unconstrained optimum: if that meets every constraint it is the constrained one too
-  // and the barrier never enters. Otherwise barrier phases follow, each warm-started
-  // from the last: eps runs from barrier_weight_start to barrier_weight_end (times the
-  // tracking cost per second and constraint, h / (T m): the barrier's duality gap m eps T
-  // is then that fraction of h), delta from barrier_relaxation_start (in the margins'
-  // scale: the marionette's weight, a limit's range), both times barrier_reduction per
-  // phase; delta also below half the least margin once the iterate is feasible (the
-  // exact log barrier). Phases before the last stop at barrier_phase_tolerance (relative
-  // |Dh.zeta|), the last at `tolerance`. max_iterations counts the iterations of all.
+  // barrier eps int sum_j beta_delta(c_j - s_j(t)) dt (constraints.hpp). The solve first
+  // seeks the unconstrained optimum: if that meets every constraint it is the
+  // constrained one too and the barrier never enters. Otherwise barrier phases follow,
+  // each warm-started from the last: eps runs from barrier_weight_start to
+  // barrier_weight_end (times the tracking cost per second and constraint, h / (T m): the
+  // log barrier's duality gap m eps T is then that fraction of h), delta from
+  // barrier_relaxation_start (in the margins' scale: the marionette's weight, a limit's
+  // range), both times barrier_reduction per phase; delta also below half the least
+  // margin once the iterate is feasible (the exact log barrier). Phases before the final
+  // weight stop at barrier_phase_tolerance (relative |Dh.zeta|) and are not resampled.
+  // At the final weight, while a constraint is still violated, up to
+  // barrier_extra_phases more ask the penalty's yield back (the shifts s_j(t): an
+  // augmented Lagrangian's multiplier update, updateShift) and halve delta where the
+  // violation falls slower than fourfold. max_iterations counts the iterations of all.
   double barrier_weight_start = 1e-2;
   double barrier_weight_end = 1e-5;
   double barrier_relaxation_start = 0.1;

@@ -10,7 +10,9 @@
 //   4. Armijo: project x + gamma zeta for gamma = 1, beta, beta^2, ... until
 //      h(P(xi)) <= h + alpha gamma Dh . zeta; a failed projection counts as rejected.
 // Every iterate is admissible and has lower cost than the one before, so the current
-// iterate is always the best one found. The result is that iterate re-projected onto
+// iterate is always the best one found. With constraints (MorphProblem::constraints:
+// taut strings, rig limits) solve() runs such solves in phases of a barrier
+// continuation (SolverOptions::barrier_*); each phase has its own objective. The result is that iterate re-projected onto
 // inputs linear between the grid samples (projectOntoSampledInputs).
 #pragma once
 
