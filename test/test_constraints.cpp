@@ -5,16 +5,17 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
-#include <iterator>
 
 #include "marionette_morph/io/model_file.hpp"
 #include "marionette_morph/pronto/constraints.hpp"
+#include "command.hpp"
 #include "test_helpers.hpp"
 
 namespace marionette_morph {
 namespace {
+using testing::readFile;
+using testing::runCommand;
 
 TEST(RelaxedLogBarrier, DerivativesMatchFiniteDifferencesAndJoinTwiceDifferentiablyAtDelta) {
   const double delta = 0.05, h = 1e-7;
@@ -81,11 +82,9 @@ TEST(Constraints, TheModelSaysEachStringsMinTensionAndTheRigsLimits) {
 /// The arm's model file with `extra` appended, in a fresh folder beside its URDF.
 std::string armModelFileWith(const std::string& extra, const std::string& name) {
   const std::string dir = ::testing::TempDir() + "/constraints_" + name;
-  std::system(("mkdir -p " + dir + "/config " + dir + "/urdf && cp " + testing::packagePath("urdf/paper_arm.urdf") + " " +
-               dir + "/urdf/").c_str());
-  std::ifstream in(modelFilePath("paper_arm"));
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::ofstream(dir + "/config/paper_arm.model.yaml") << text << extra;
+  runCommand("mkdir -p " + dir + "/config " + dir + "/urdf && cp " + testing::packagePath("urdf/paper_arm.urdf") + " " +
+             dir + "/urdf/");
+  std::ofstream(dir + "/config/paper_arm.model.yaml") << readFile(modelFilePath("paper_arm")) << extra;
   return dir + "/config/paper_arm.model.yaml";
 }
 
@@ -97,8 +96,7 @@ TEST(Constraints, TheModelFileGivesMinTensionsAndRigLimitsAndNamesWhatIsWrong) {
   EXPECT_TRUE(std::isinf(d.rig_limits[0].lower));
   EXPECT_DOUBLE_EQ(d.rig_limits[0].upper, 0.8);
   {
-    std::ifstream in(modelFilePath("paper_arm"));
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string text = readFile(modelFilePath("paper_arm"));
     const std::string key = "    length: string_length\n";
     ASSERT_NE(text.find(key), std::string::npos);
     for (const auto& [value, expected] : std::vector<std::pair<std::string, std::string>>{{"0.3", ""}, {"-1", "min_tension"},
@@ -148,8 +146,7 @@ TEST(Constraints, ARestStateOutsideTheRigsLimitsIsRefusedBeforeAnyWork) {
 }
 
 TEST(Constraints, TheConfigChoosesTautOrBilateralStringsAndRefusesAnythingElse) {
-  std::ifstream file(defaultConfigPath("paper_arm"));
-  const std::string base((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+  const std::string base = readFile(defaultConfigPath("paper_arm"));
   ASSERT_EQ(base.find("\nstrings:"), std::string::npos) << "the arm's config keeps the default";
   EXPECT_TRUE(parseMorphConfig("paper_arm", base, "test").taut_strings) << "taut by default";
   EXPECT_FALSE(parseMorphConfig("paper_arm", base + "strings: bilateral\n", "test").taut_strings);
