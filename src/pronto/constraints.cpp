@@ -144,6 +144,7 @@ class ConstraintBarrier : public CostTerm {
   }
   bool dependsOnInput() const override { return strings_ > 0; }
   bool dependsOnTensions() const override { return strings_ > 0; }
+  bool needsExactTensions() const override { return strings_ > 0; }
   bool isConstraint() const override { return true; }
 
  private:

@@ -106,6 +106,7 @@ Cost::Cost(const Model& model, std::shared_ptr<const CostModel> cost, const Desi
   terminal_diagonal_.setZero(nx);
   for (const auto& term : cost_->terms) {
     tensions_ |= term->dependsOnTensions();
+    exact_tensions_ |= term->dependsOnTensions() && term->needsExactTensions();
     constraint_terms_ |= term->isConstraint();
   }
   constant_ = true;

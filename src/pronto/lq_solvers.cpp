@@ -109,9 +109,10 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
     iterate_.x.evaluate(times[k], states.col(k));
     iterate_.u.evaluate(times[k], inputs.col(k));
   }
-  // A cost on the tensions reads their Jacobian from the same table.
+  // A cost on the tensions reads their Jacobian from the same table, and the tensions
+  // themselves (unless a term needs them exactly: LocalModel::at).
   const int ns = cost_.dependsOnTensions() ? model.numStrings() : 0;
-  Matrix rows(nd * (nx + nu) + ns * (nx + nu), count);
+  Matrix rows(nd * (nx + nu) + ns * (nx + nu + 1), count);
   parallelFor(count, threads, [&](int first, int stride) {
     ModelData data(model);
     for (int k = first; k < count; k += stride) {
@@ -121,6 +122,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
       Eigen::Map<Matrix>(rows.col(k).data() + nd * nx, nu, nd) = data.B.middleRows(nq, nd).transpose();
       if (ns == 0) continue;
       Eigen::Map<Matrix>(rows.col(k).data() + nd * (nx + nu), ns, nx + nu) = data.tension_jacobian;
+      rows.col(k).tail(ns) = data.tension;
     }
   });
   linearization_table_ = CubicSpline(std::move(times), std::move(rows));
@@ -131,7 +133,7 @@ LocalModel::LocalModel(const MorphProblem& problem, const TrajectoryPair& iterat
   b_full_ = Matrix::Zero(nx, nu);
   b_full_.bottomRows(nu).setIdentity();
   buffer_.setZero(linearization_table_.dimension());
-  if (ns > 0) tension_data_.emplace(model);
+  if (cost_.needsExactTensions()) tension_data_.emplace(model);
 }
 
 LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, const TrajectoryPair& iterate)
@@ -139,7 +141,7 @@ LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, con
       cost_(problem.makeCost()), cached_time_(std::numeric_limits<double>::quiet_NaN()),
       cost_derivatives_time_{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()},
       spacing_(other.spacing_),
-      linearization_table_(other.linearization_table_), buffer_(other.buffer_), tension_data_(other.tension_data_),
+      linearization_table_(other.linearization_table_), buffer_(other.buffer_), tension_data_(other.tension_data_), tensions_(other.tensions_),
       a_full_(other.a_full_), b_full_(other.b_full_), newton_(other.newton_) {}
 
 void LocalModel::at(double t) {
@@ -149,10 +151,17 @@ void LocalModel::at(double t) {
   linearization_table_.evaluate(t, buffer_);
   full_current_ = false;
   if (cost_.dependsOnTensions()) {
-    // The tensions themselves exactly (a barrier on them turns sharply where they near
-    // their limit: an interpolated tension moves it), their Jacobian from the table.
-    computeDynamics(*problem_.model, *tension_data_, x, u);
-    cost_.runningGradient(t, x, u, tensions(), tensionJacobian(), a, b);
+    // The tensions exactly where a term needs them (a barrier on them turns sharply
+    // near its limit: an interpolated tension moves the turn; 5 us a point on the
+    // puppet), else from the table; their Jacobian from the table.
+    const int ns = problem_.model->numStrings();
+    if (tension_data_) {
+      computeDynamics(*problem_.model, *tension_data_, x, u);
+      tensions_ = tension_data_->tension;
+    } else {
+      tensions_ = buffer_.tail(ns);
+    }
+    cost_.runningGradient(t, x, u, tensions_, tensionJacobian(), a, b);
   } else {
     cost_.runningGradient(t, x, u, a, b);
   }
@@ -170,7 +179,7 @@ const CostDerivatives& LocalModel::costDerivatives(Hessian kind) {
   const int k = kind == Hessian::kFull ? 1 : 0;
   if (cost_derivatives_time_[k] != cached_time_) {
     if (cost_.dependsOnTensions())
-      cost_.runningDerivatives(cached_time_, x, u, tensions(), tensionJacobian(), kind, cost_derivatives_[k]);
+      cost_.runningDerivatives(cached_time_, x, u, tensions_, tensionJacobian(), kind, cost_derivatives_[k]);
     else
       cost_.runningDerivatives(cached_time_, x, u, kind, cost_derivatives_[k]);
     cost_derivatives_time_[k] = cached_time_;

@@ -298,18 +298,17 @@ class SolveRun {
   RegularizationProfile newton_mu_;
 
   // Conjugate directions (SolverOptions::steepest_conjugate): the last accepted step's
-  // steepest direction s, the direction taken d, and Dh . s there.
+  // steepest direction s (with Dh . s there) and the direction taken d.
   struct ConjugateMemory {
     bool valid = false;
     DescentDirection steepest, taken;
-    double steepest_descent = 0.0;
   } conjugate_;
   DescentDirection latest_steepest_;  // this iteration's steepest direction (for the memory)
 
   // The iteration in progress.
   IterationReport report_;
-  double stationarity_ = 0.0;
-  bool conjugate_taken_ = false;  // direction_ is a conjugate one  // this iteration's Dh.zeta of its steepest or Newton direction: the stopping test's
+  double stationarity_ = 0.0;  // this iteration's Dh.zeta of its steepest or Newton direction: the stopping test's
+  bool conjugate_taken_ = false;  // direction_ is a conjugate one
   FeedbackGain* regulator_ = nullptr;  // in regulated_
   bool reuse_regulator_ = false;
   bool steepest_beside_ = false;  // steepest_ was computed on the side thread

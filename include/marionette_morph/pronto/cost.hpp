@@ -116,6 +116,10 @@ class CostTerm {
   /// through addTensionGradient: the tensions' own curvature, weighted by it, is the
   /// dynamics' (the Newton table's: computeDynamicsSecondDerivatives).
   virtual bool dependsOnTensions() const { return false; }
+  /// Whether it needs the tensions exactly at every evaluation (a barrier: it turns
+  /// sharply near its limit, and an interpolated tension moves the turn). A smooth term
+  /// takes them interpolated from the linearization table, as A and B are.
+  virtual bool needsExactTensions() const { return false; }
   /// Whether it is a constraint's barrier (constraints.hpp), not a tracking term: the
   /// reports keep its part apart from the tracking cost.
   virtual bool isConstraint() const { return false; }
@@ -208,6 +212,8 @@ class Cost {
   Matrix terminalHessian(const Vector& x_end, Hessian hessian);
   /// Whether some term reads the tensions (CostTerm::dependsOnTensions).
   bool dependsOnTensions() const { return tensions_; }
+  /// Whether some term needs them exactly (CostTerm::needsExactTensions).
+  bool needsExactTensions() const { return exact_tensions_; }
   /// c = d l / d tension at (t, x, u), summed over the terms that read the tensions.
   void tensionGradient(double t, const Vector& x, const Vector& u, Vector& c);
   /// The running gradient and Hessians with the tensions and their Jacobian given.
@@ -244,6 +250,7 @@ class Cost {
   CostDerivatives scratch_;
   bool constant_ = false;
   bool tensions_ = false;
+  bool exact_tensions_ = false;
   bool constraint_terms_ = false;
   Vector state_diagonal_, input_diagonal_, terminal_diagonal_;
 };

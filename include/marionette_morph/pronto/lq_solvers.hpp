@@ -81,9 +81,10 @@ class LocalModel {
   /// Hessian; the tensions' curvature is in the Newton terms.)
   const CostDerivatives& costDerivatives(Hessian kind);
   /// With a cost on the tensions (Cost::dependsOnTensions): the tensions at the current
-  /// time (exact, at the iterate's state and input) and their Jacobian (from the
-  /// linearization table).
-  const Vector& tensions() const { return tension_data_->tension; }
+  /// time (N; exact at the iterate's state and input if a term needs them so,
+  /// Cost::needsExactTensions, else interpolated from the linearization table) and
+  /// their Jacobian (from the table).
+  const Vector& tensions() const { return tensions_; }
   Eigen::Map<const Matrix> tensionJacobian() const;
 
   const MorphProblem& problem() const { return problem_; }
@@ -101,7 +102,8 @@ class LocalModel {
   double spacing_;
   CubicSpline linearization_table_;
   Vector buffer_;  // at cached_time_: A's and B's dynamic rows, transposed
-  std::optional<ModelData> tension_data_;  // with a cost on the tensions: the dynamics at cached_time_
+  std::optional<ModelData> tension_data_;  // with exact tensions: the dynamics at cached_time_
+  Vector tensions_;                        // with a cost on the tensions: at cached_time_
   void fillFullJacobians() const;
   mutable Matrix a_full_, b_full_;
   mutable bool full_current_ = false;  // a_full_, b_full_ are at cached_time_
