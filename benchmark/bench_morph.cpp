@@ -141,7 +141,7 @@ BENCHMARK(BM_WavingRigLimitedOneCore)->UseManualTime()->Iterations(1)->Unit(benc
 
 /// The puppet (80 states, 18 inputs) morphed from the start of a shipped CMU recording
 /// (its calibration pose dropped): BM_PuppetMorph2s/0 (cmu-01_01.bvh) and /1
-/// (cmu-05_12.bvh), the first 2 s (the puppet's 1 s entrance and a second of the actor).
+/// (cmu-05_12.bvh), the first 2 s (the puppet's entrance from rest: config/puppet.yaml's lead_in).
 /// The benchmark problems themselves, the first 10 s of each, are BM_PuppetMorph10s/0
 /// and /1, registered when MORPH_BENCH_PUPPET_10S=1 is set: they run long.
 void puppetMorph(benchmark::State& state, const std::string& file, double start, double duration) {

@@ -4,10 +4,13 @@ model: puppet
 
 # Strings that may push (the paper's bilateral problem). The taut problem (the
 # package's default, `strings: taut`: every tension at least its string's min_tension)
-# does not converge on the puppet's motion-capture windows yet: the 1 to 3 s window of
-# cmu-01_01 stops at the iteration limit with the torso strings still pushing (-33 N;
-# bilateral: -190 N). Results report every string's least tension and where it is below
-# min_tension.
+# does not converge on the puppet's motion-capture windows yet: on cmu-01_01's 10 s
+# window (bilateral optimum in 37 iterations, tensions down to -335 N) the first two
+# barrier phases converge by Newton in 3 and 6 iterations, the third takes 44 and the
+# final weight's searches steps of 1/16 to 1/2000: 103 iterations in 308 s, unfinished.
+# Its 1 to 3 s window, given 300 iterations, ends constraints_violated after 93, one
+# string at 0.089 N for 2 ms. Results report every string's least tension and where it
+# is below min_tension.
 strings: bilateral
 
 # Motion capture (BVH) to puppet joint values: see include/marionette_morph/io/bvh_map.hpp.
@@ -105,9 +108,14 @@ cost_terms:
     scale: 100
     weight: 1
 
-# The entrance: the marionette starts at rest, the actor somewhere else; the desired
-# configuration eases from the rest into the mapped motion over the first second.
-lead_in: 1.0
+# The entrance: the marionette starts at rest (hips and knees bent, hanging), the actor
+# somewhere else (standing); the desired configuration eases from the rest into the
+# mapped motion over the first two seconds. Over one second the entrance is more than the
+# hanging legs can follow: the Newton model has a conjugate point in it (cmu-01_01 0 to
+# 10 s: every Newton attempt escapes near 0.7 s, the conjugate directions stop at
+# |Dh.zeta| 1.4 to 2.5x the tolerance after 60 to 100 iterations); over two, Newton
+# takes over from iteration 23 and converges quadratically (37 iterations).
+lead_in: 2.0
 
 # The projection operator's (regulator's) weights: the joint angles' as the paper's
 # cost weighs them (mapped joint variables 100, torso translations 1, strings 1,
@@ -131,30 +139,31 @@ optimizer:
   # The regulator Riccati too (Adams; its steps are set by stability, not accuracy):
   # 10 ms steps at most.
   regulator_integration: {stiff: false, max_step: 0.01}
-  # The direction's forward pass at the Riccati's settings, recorded at the grid: at
-  # 1e-6 / 1e-7 the 2 s windows take the same iterations (6 and 23 against 6 and 22),
-  # and recording every step end (its slope then what Dh.zeta says, not half of it) left
-  # the 10 s windows where they end at 1.4 GB against 0.5 GB.
-  direction_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4, record_refinement: 0}
+  # The direction's forward pass (Adams) at the package's default accuracy: 1e-6, its
+  # record refined where the grid's Hermite misses it (record_refinement 3). The line
+  # search adds the recorded direction to the iterate, and near the optimum Newton's
+  # rate is what that record delivers: at the Riccati's 1e-4 on the grid alone the
+  # searched curve's slope was about half of Dh.zeta, Newton's |Dh.zeta| fell by only
+  # half an iteration, and cmu-01_01's 10 s window stalled at 1.3x the tolerance.
+  direction_integration: {stiff: false, relative_tolerance: 1.0e-6, absolute_tolerance: 1.0e-6, record_refinement: 3}
   # Motion capture keeps the dynamics busy on short time scales: the linearization is
   # tabulated at every 10 ms knot of the grid-stored iterates, near the optimum and far
   # from it alike (the far economies, 40 ms knots and looser LQ solves, gave steepest
   # directions whose searches found no step where the strings lose their hold: two of
   # ten 2 s windows ended line_search_failed that converge with them off).
-  # The iterates are stored at the 100 Hz grid; that representation limits how far
-  # Dh.zeta can be driven down (about 3e-6 of the cost), so the puppet's convergence
-  # tolerance is 1e-5 of the cost.
   linearization_spacing: 0.01
   far_linearization_spacing: 0.01
   far_riccati_tolerance_scale: 1.0
+  # Converged when |Dh.zeta| <= 1e-5 of the cost (the package default: 1e-6).
   tolerance: 1.0e-5
   # The puppet's states and costs are far from zero: an absolute tolerance of 1e-7 (the
   # default 1e-10 serves tiny arm costs) on the iterates' projections. The reported
   # result is re-projected at the tight output tolerances either way.
-  # The records stay at the grid (no record_refinement, the default elsewhere): on motion
-  # capture the grid's Hermite misses the solution in most intervals, and refinement
-  # kept most step ends: features finer than the result's samples, chased for nothing.
-  state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 0}
+  # The iterates' records refined where the grid's Hermite misses them (record_refinement
+  # 3, the default): on the grid alone, the same iterate re-projected with the next
+  # regulator moved the cost by 1e-5 of it, the tolerance itself, and the searches near
+  # the optimum found no step above that noise.
+  state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 3}
   # A firm projection: the regulator's input weight as the cost's (x1, not the default
   # x10) and its state weights x10.
   regulator_input_scale: 1.0

@@ -306,10 +306,12 @@ CliRun morphPuppetWindow(const TempDir& dir, const std::string& start, const std
 }
 
 TEST(Cli, PuppetFromMotionCaptureWindowRunsAndReportsPushingStrings) {
-  // A 0.2 s window of the CMU recording, one iteration: the pipeline from BVH to result
-  // on the full puppet (not the benchmark: see benchmark/ for the 10 s morph).
+  // A 0.5 s window of the CMU recording, one iteration: the pipeline from BVH to result
+  // on the full puppet (not the benchmark: see benchmark/ for the 10 s morph). (A 0.2 s
+  // window lies where the puppet's entrance has barely left its rest: it converges in
+  // the one iteration.)
   TempDir dir;
-  const CliRun run = morphPuppetWindow(dir, "1", "0.2");
+  const CliRun run = morphPuppetWindow(dir, "1", "0.5");
   EXPECT_EQ(run.exit_code, 3) << run.output;  // stopped at the iteration limit
   const std::string out = dir.file("result.csv"), report = dir.file("report.json");
   const std::string csv = readFile(out);
