@@ -131,7 +131,9 @@ output_rate: 100
 # string acceleration; a marionette cannot follow anything faster than this anyway.
 source_smoothing_hz: 5
 optimizer:
-  max_iterations: 60
+  # cmu-01_01's 10 s window converges in 37 iterations; cmu-05_12's (its Newton model has
+  # conjugate points at 3 to 8 s, so it descends by conjugate directions only) in 85.
+  max_iterations: 100
   # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
   # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
   # Their steps are set by accuracy: 1e-4 halves them against 1e-6 (the same iterations).
