@@ -112,9 +112,10 @@ cost_terms:
 # somewhere else (standing); the desired configuration eases from the rest into the
 # mapped motion over the first two seconds. Over one second the entrance is more than the
 # hanging legs can follow: the Newton model has a conjugate point in it (cmu-01_01 0 to
-# 10 s: every Newton attempt escapes near 0.7 s, the conjugate directions stop at
-# |Dh.zeta| 1.4 to 2.5x the tolerance after 60 to 100 iterations); over two, Newton
-# takes over from iteration 23 and converges quadratically (37 iterations).
+# 10 s: after the first two Newton attempts, which escape near 9.7 s, every one escapes
+# near 0.7 s, and the conjugate directions stop at |Dh.zeta| 1.4 to 2.5x the tolerance
+# after 60 to 100 iterations); over two, Newton takes every step from iteration 31 (a
+# first short one at 23) and converges quadratically (37 iterations).
 lead_in: 2.0
 
 # The projection operator's (regulator's) weights: the joint angles' as the paper's

@@ -41,7 +41,8 @@ TEST(Puppet, TheFirstTwoSecondsOfEachRecordingConverge) {
     // The strings' effort keeps their forces those of a 16 kg puppet, not of rods.
     EXPECT_LT(s.tensions.cwiseAbs().maxCoeff(), 500.0) << file;
     // What the eye sees: every limb within 45 degrees of the actor's and the pelvis
-    // within 0.6 m at worst, over the window (all of it the puppet's entrance: config/puppet.yaml's lead_in).
+    // within 0.6 m at worst, over the window (all of it the puppet's entrance:
+    // config/puppet.yaml's lead_in).
     for (int b = 0; b < static_cast<int>(s.orientation_bodies.size()); ++b)
       EXPECT_LT(s.max_orientation_error[b], 45.0 * M_PI / 180.0) << file << " " << s.orientation_bodies[b];
     ASSERT_FALSE(s.tracked_points.empty());

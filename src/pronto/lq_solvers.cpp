@@ -141,8 +141,8 @@ LocalModel::LocalModel(const LocalModel& other, const MorphProblem& problem, con
       cost_(problem.makeCost()), cached_time_(std::numeric_limits<double>::quiet_NaN()),
       cost_derivatives_time_{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()},
       spacing_(other.spacing_),
-      linearization_table_(other.linearization_table_), buffer_(other.buffer_), tension_data_(other.tension_data_), tensions_(other.tensions_),
-      a_full_(other.a_full_), b_full_(other.b_full_), newton_(other.newton_) {}
+      linearization_table_(other.linearization_table_), buffer_(other.buffer_), tension_data_(other.tension_data_),
+      tensions_(other.tensions_), a_full_(other.a_full_), b_full_(other.b_full_), newton_(other.newton_) {}
 
 void LocalModel::at(double t) {
   if (t == cached_time_) return;
