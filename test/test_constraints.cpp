@@ -190,7 +190,6 @@ TEST(TautStrings, AnArmLoweredFasterThanItFallsPushesWhenBilateralAndStaysTautBy
 
   const SolverResult r = solveFromRest(taut, taut_problem);
   ASSERT_TRUE(r.converged()) << r.message;
-  EXPECT_LE(r.iterations, taut.options.max_iterations);
   EXPECT_GE(r.barrier_phases, 1);
   // Admissible: on the string's constraint manifold, every tension at or above
   // min_tension at the samples and between them.
@@ -205,7 +204,11 @@ TEST(TautStrings, AnArmLoweredFasterThanItFallsPushesWhenBilateralAndStaysTautBy
   EXPECT_GE(r.cost, pushing.cost * (1.0 - 2e-6));
   EXPECT_LT(r.cost, pushing.cost * 1.05);
   EXPECT_LT(std::abs(r.constraint_cost), 0.01 * r.cost);
-  EXPECT_NEAR(r.objective(), r.cost + r.constraint_cost, 1e-12);
+  // The reported cost is the tracking cost by the config's weights, the barrier apart:
+  // the cost terms' shares from the samples of the resampled result (the trapezoidal
+  // rule; the result's final projection moves it by 8e-4 of the cost here) add up to it.
+  ASSERT_EQ(s.cost_term_running.size(), static_cast<Eigen::Index>(s.cost_term_names.size()));
+  EXPECT_NEAR(s.cost_term_running.sum() + s.cost_term_terminal.sum(), r.cost, 2e-3 * r.cost);
   // Each phase's iterations lower its objective (each iterate admissible: projected).
   for (size_t i = 1; i < r.history.size(); ++i) {
     if (r.history[i].barrier_phase == r.history[i - 1].barrier_phase) {

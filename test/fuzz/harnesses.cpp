@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <limits>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -37,16 +38,34 @@ std::string slurp(const std::string& path) {
 }
 
 /// A scratch folder of this process with config/ and urdf/ beside each other, as the
-/// package lays its model files out.
-const std::string& scratch() {
-  static const std::string dir = [] {
+/// package lays its model files out; removed when the process exits normally.
+class ScratchFolder {
+ public:
+  ScratchFolder() {
     char pattern[] = "/tmp/marionette_morph_fuzz_XXXXXX";
-    const char* made = ::mkdtemp(pattern);
-    const std::string d = made ? made : "/tmp";
-    std::system(("mkdir -p '" + d + "/config' '" + d + "/urdf'").c_str());
-    return d;
-  }();
-  return dir;
+    if (const char* made = ::mkdtemp(pattern)) {
+      path_ = made;
+      std::filesystem::create_directories(path_ + "/config");
+      std::filesystem::create_directories(path_ + "/urdf");
+    }
+  }
+  ~ScratchFolder() {
+    std::error_code ignored;
+    if (!path_.empty()) std::filesystem::remove_all(path_, ignored);
+  }
+  ScratchFolder(const ScratchFolder&) = delete;
+  ScratchFolder& operator=(const ScratchFolder&) = delete;
+  /// The folder ("/tmp" if none could be made: the harness then still runs).
+  const std::string& path() const { return path_.empty() ? fallback_ : path_; }
+
+ private:
+  std::string path_;
+  const std::string fallback_ = "/tmp";
+};
+
+const std::string& scratch() {
+  static const ScratchFolder folder;
+  return folder.path();
 }
 
 void write(const std::string& path, const std::string& content) {
