@@ -76,7 +76,9 @@ weights:
 # (terminal_scale 0 above: a 10 s performance has no final pose to hold).
 cost_terms:
   # weight * |R - R_d|_F^2, about 2 weight theta^2 for an orientation error theta (rad):
-  # 50 is the joint angles' 100 per rad^2.
+  # 50 is the joint angles' 100 per rad^2. (The chordal metric, smooth through a half
+  # turn; `metric: geodesic`, weight theta^2 at 100, has a kink there: cmu-01_01's 10 s
+  # window then ended line_search_failed after 33 iterations.)
   - name: limb_orientation
     type: body_orientation
     bodies: {pelvis: 50, left_humerus: 50, right_humerus: 50, left_radius: 50, right_radius: 50,

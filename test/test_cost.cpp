@@ -107,6 +107,10 @@ TEST(CostTerms, GradientsAndHessiansOfEveryTermMatchFiniteDifferences) {
   constraints->bounds.push_back({p.model->configurationIndex("right_arm_string_length"), 0.2, INFINITY});
   std::vector<std::shared_ptr<const CostTerm>> terms = p.cost->terms;
   terms.push_back(makeConstraintBarrier(*p.model, constraints, 0.5, 0.05));
+  // Both orientation metrics, whichever the config uses.
+  for (const OrientationMetric metric : {OrientationMetric::kChordal, OrientationMetric::kGeodesic})
+    terms.push_back(makeBodyOrientation(*p.model, metric == OrientationMetric::kChordal ? "chordal" : "geodesic",
+                                        {{"pelvis", 2.0}, {"left_radius", 1.0}, {"right_tibia", 0.5}}, 1.0, 1.0, metric));
   for (const auto& term : terms) {
     CostModel single;
     single.terms.push_back(term);
@@ -171,6 +175,60 @@ TEST(CostTerms, GradientsAndHessiansOfEveryTermMatchFiniteDifferences) {
       EXPECT_NEAR(cost.running(t, xd, ud), 0.0, 1e-20);
     }
   }
+}
+
+TEST(CostTerms, TheGeodesicOrientationIsTheSquaredAngleWithExactDerivativesUpToNearlyAHalfTurn) {
+  PuppetCost pc;
+  const MorphProblem& p = pc.problem;
+  const Model& m = *p.model;
+  const int nx = m.numState(), nu = m.numInput(), nq = m.numConfiguration();
+  const std::vector<std::string> names = {"pelvis", "left_radius", "right_tibia"};
+  std::vector<TrackedBody> bodies;
+  for (const std::string& b : names) bodies.push_back({b, 1.0});
+  CostModel single;
+  single.terms.push_back(makeBodyOrientation(m, "geodesic", bodies, 1.0, 1.0, OrientationMetric::kGeodesic));
+  Cost cost(m, std::make_shared<CostModel>(single), *p.desired, p.end_time);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> d(-2.5, 2.5);
+  const double h = 1e-6;
+  int far_points = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const double t = p.start_time + 0.01 * trial;
+    Vector x(nx), u(nu);
+    p.desired->evaluate(t, x, u);
+    Vector xd = x;
+    for (int i = 0; i < m.numDynamic(); ++i) x[i] += d(rng);
+    // The angles, from the trace, independently of the term's own log map.
+    BodyFrames at, desired;
+    computeBodyFrames(m, x.head(nq), at);
+    computeBodyFrames(m, xd.head(nq), desired);
+    double expected = 0.0, largest = 0.0;
+    for (const std::string& b : names) {
+      const int i = m.bodyIndex(b);
+      const double cosine = std::clamp((at.rotation[i] * desired.rotation[i].transpose()).trace() * 0.5 - 0.5, -1.0, 1.0);
+      const double theta = std::acos(cosine);
+      expected += theta * theta;
+      largest = std::max(largest, theta);
+    }
+    EXPECT_NEAR(cost.running(t, x, u), expected, 1e-9 * std::max(1.0, expected));
+    if (largest > M_PI - 0.05) continue;  // the log map turns its axis over at a half turn
+    if (largest > 2.5) ++far_points;
+    CostDerivatives full;
+    cost.runningDerivatives(t, x, u, Hessian::kFull, full);
+    for (int i = 0; i < nq; ++i) {
+      Vector xp = x, xm = x;
+      xp[i] += h;
+      xm[i] -= h;
+      EXPECT_NEAR(full.lx[i], (cost.running(t, xp, u) - cost.running(t, xm, u)) / (2 * h), 1e-6 * std::max(1.0, expected))
+          << "gradient " << i << " at trial " << trial;
+      Vector ap, bp, am, bm;
+      cost.runningGradient(t, xp, u, ap, bp);
+      cost.runningGradient(t, xm, u, am, bm);
+      EXPECT_LT((full.lxx.col(i) - (ap - am) / (2 * h)).cwiseAbs().maxCoeff(), 1e-6 * std::max(1.0, expected))
+          << "Hessian column " << i << " at trial " << trial;
+    }
+  }
+  EXPECT_GE(far_points, 3) << "some points with an error past 2.5 rad (143 degrees)";
 }
 
 TEST(CostTerms, TheSumIsItsWeightedTermsAndTheTerminalCostTheirTerminalWeights) {
@@ -254,6 +312,14 @@ TEST(CostTerms, BadTermsAreNamed) {
   const std::string e = message([&] { loadMorphConfig("puppet", path); });
   EXPECT_NE(e.find("cost_terms"), std::string::npos) << e;
   EXPECT_NE(e.find("left_hmerus"), std::string::npos) << e;
+  // An orientation metric that is neither: the term and its key named.
+  const size_t type_at = text.find("type: body_orientation");
+  ASSERT_NE(type_at, std::string::npos);
+  const size_t line_end = text.find('\n', type_at);
+  std::ofstream(path) << text.substr(0, line_end) + "\n    metric: angular" + text.substr(line_end);
+  const std::string bad_metric = message([&] { loadMorphConfig("puppet", path); });
+  EXPECT_NE(bad_metric.find("limb_orientation.metric: 'angular' is not chordal or geodesic"), std::string::npos)
+      << bad_metric;
 }
 
 }  // namespace

@@ -136,7 +136,8 @@ double finiteWeight(const YAML::Node& node, const std::string& where, double fal
 }
 
 /// `cost_terms:`: a list of {name, type: body_orientation | body_position, weight,
-/// terminal_weight, bodies: {body: weight} | points: [{name, body, offset, weight}]}.
+/// terminal_weight, bodies: {body: weight} (and metric: chordal | geodesic) | points:
+/// [{name, body, offset, weight}]}.
 std::vector<std::shared_ptr<const CostTerm>> costTerms(const Model& model, const YAML::Node& list,
                                                       const std::string& where, double terminal_scale) {
   if (!list.IsSequence()) throw MorphError(where + ": must be a list of terms");
@@ -152,7 +153,7 @@ std::vector<std::shared_ptr<const CostTerm>> costTerms(const Model& model, const
     for (const auto& kv : t) {
       const std::string key = kv.first.as<std::string>();
       if (key != "name" && key != "type" && key != "weight" && key != "terminal_weight" && key != "bodies" &&
-          key != "points" && key != "joints" && key != "margin_deg" && key != "scale")
+          key != "points" && key != "joints" && key != "margin_deg" && key != "scale" && key != "metric")
         throw MorphError(here + ": unknown key '" + key + "'");
     }
     try {
@@ -163,7 +164,13 @@ std::vector<std::shared_ptr<const CostTerm>> costTerms(const Model& model, const
           const std::string body = kv.first.as<std::string>();
           bodies.push_back({body, finiteWeight(kv.second, here + ".bodies." + body, 1.0)});
         }
-        terms.push_back(makeBodyOrientation(model, name, bodies, weight, terminal));
+        OrientationMetric metric = OrientationMetric::kChordal;
+        if (t["metric"]) {
+          const std::string m = t["metric"].as<std::string>();
+          if (m == "geodesic") metric = OrientationMetric::kGeodesic;
+          else if (m != "chordal") throw MorphError(here + ".metric: '" + m + "' is not chordal or geodesic");
+        }
+        terms.push_back(makeBodyOrientation(model, name, bodies, weight, terminal, metric));
       } else if (type == "body_position") {
         if (!t["points"] || !t["points"].IsSequence()) throw MorphError(here + ".points: missing (a list of {name, body, offset, weight})");
         std::vector<TrackedPoint> points;

@@ -1,4 +1,5 @@
 // The cost terms of cost.hpp: residuals, their Jacobians and curvature.
+#include <Eigen/Geometry>
 #include <cmath>
 
 #include "marionette_morph/pronto/cost.hpp"
@@ -180,6 +181,93 @@ class BodyOrientationTerm : public AttachedVectorsTerm {
       : AttachedVectorsTerm(std::move(name), std::move(v), w, tw), bodies_(std::move(bodies)) {}
   std::vector<TrackedBody> bodies_;
 };
+/// sum_b weight_b theta_b^2 with theta_b = |log(R_b(q) R_b(q_d)')| (rad), the angle of
+/// the rotation between the body and its desired orientation (makeBodyOrientation,
+/// OrientationMetric::kGeodesic). With phi = theta axis (world frame) and the body's
+/// world angular Jacobian J (columns: the chain's revolute axes a_i), a rotation
+/// delta of the body moves phi by Jl^-1(phi) delta, Jl the left Jacobian of SO(3), and
+/// Jl^-1(phi)' phi = phi, so
+///   gradient   2 w J' phi,
+///   Hessian    2 w (J' Jl^-1(phi) J + T),  T_ji = phi . (a_i x a_j) for i above j,
+///   Gauss-Newton  2 w (Jl^-1 J)' (Jl^-1 J).
+/// Unlike |R - R_d|_F^2 = 4 (1 - cos theta), convex in theta up to theta = pi: its
+/// slope does not vanish on a half-turn error (where the Frobenius form is at its
+/// maximum and concave), so a limb a half turn off is still pulled round.
+class GeodesicOrientationTerm : public CostTerm {
+ public:
+  struct Body {
+    int body;
+    double weight;
+    std::vector<int> chain;
+  };
+  GeodesicOrientationTerm(std::string name, std::vector<Body> tracked, std::vector<TrackedBody> bodies, double w,
+                          double tw)
+      : CostTerm(std::move(name), w, tw), bodies_(std::move(bodies)), tracked_(std::move(tracked)) {}
+
+  double value(CostData& data) const override {
+    const BodyFrames& at = data.frames();
+    const BodyFrames& desired = data.desiredFrames();
+    double sum = 0.0;
+    for (const Body& b : tracked_) {
+      const double theta = rotationError(at, desired, b.body).norm();
+      sum += b.weight * theta * theta;
+    }
+    return sum;
+  }
+
+  void addDerivatives(CostData& data, double scale, const Hessian* hessian, CostDerivatives& out) const override {
+    const Model& model = data.model();
+    const BodyFrames& at = data.frames();
+    const BodyFrames& desired = data.desiredFrames();
+    const auto& descriptions = model.description().bodies;
+    for (const Body& b : tracked_) {
+      const Vector3 phi = rotationError(at, desired, b.body);
+      const double s = 2.0 * scale * b.weight;
+      // The chain's angular Jacobian columns (prismatic joints: none).
+      const int n = static_cast<int>(b.chain.size());
+      Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, n);
+      for (int k = 0; k < n; ++k) {
+        const int i = b.chain[k];
+        jac.col(k) = descriptions[i].joint_type == JointType::kRevolute ? at.axis[i] : Vector3::Zero();
+        out.lx[model.bodyVariable(i)] += s * jac.col(k).dot(phi);
+      }
+      if (!hessian) continue;
+      const Matrix3 jl_inv = inverseLeftJacobian(phi);
+      Matrix h(n, n);
+      if (*hessian == Hessian::kGaussNewton) {
+        const Eigen::Matrix<double, 3, Eigen::Dynamic> m = jl_inv * jac;
+        h.noalias() = m.transpose() * m;
+      } else {
+        h.noalias() = jac.transpose() * jl_inv * jac;
+        for (int k = 1; k < n; ++k)  // T: the axes below turn with the joints above
+          for (int l = 0; l < k; ++l) h(k, l) += phi.dot(jac.col(l).cross(jac.col(k)));
+        h = (0.5 * (h + h.transpose())).eval();  // symmetric but for round-off
+      }
+      for (int k = 0; k < n; ++k)
+        for (int l = 0; l < n; ++l)
+          out.lxx(model.bodyVariable(b.chain[k]), model.bodyVariable(b.chain[l])) += s * h(k, l);
+    }
+  }
+
+  std::vector<TrackedBody> bodies_;
+
+ private:
+  /// phi = theta axis of R R_d' (world frame), theta in [0, pi].
+  static Vector3 rotationError(const BodyFrames& at, const BodyFrames& desired, int body) {
+    const Eigen::AngleAxisd error(Matrix3(at.rotation[body] * desired.rotation[body].transpose()));
+    return error.angle() * error.axis();
+  }
+  /// Jl^-1(phi) = I - phi^ / 2 + (1 / theta^2 - cot(theta / 2) / (2 theta)) phi^2.
+  static Matrix3 inverseLeftJacobian(const Vector3& phi) {
+    const double theta = phi.norm();
+    Matrix3 hat;
+    hat << 0, -phi.z(), phi.y(), phi.z(), 0, -phi.x(), -phi.y(), phi.x(), 0;
+    const double c = theta < 1e-4 ? 1.0 / 12.0 + theta * theta / 720.0
+                                  : 1.0 / (theta * theta) - std::cos(0.5 * theta) / (2.0 * theta * std::sin(0.5 * theta));
+    return Matrix3::Identity() - 0.5 * hat + c * hat * hat;
+  }
+  std::vector<Body> tracked_;
+};
 class BodyPositionTerm : public AttachedVectorsTerm {
  public:
   BodyPositionTerm(std::string name, std::vector<AttachedVector> v, std::vector<TrackedPoint> points, double w, double tw)
@@ -203,7 +291,17 @@ std::shared_ptr<const CostTerm> makeInputTracking(std::string name, Vector weigh
 
 std::shared_ptr<const CostTerm> makeBodyOrientation(const Model& model, std::string name,
                                                     std::vector<TrackedBody> bodies, double weight,
-                                                    double terminal_weight) {
+                                                    double terminal_weight, OrientationMetric metric) {
+  if (metric == OrientationMetric::kGeodesic) {
+    std::vector<GeodesicOrientationTerm::Body> tracked;
+    for (const TrackedBody& b : bodies) {
+      checkWeight(b.weight, "cost term '" + name + "': body '" + b.body + "'");
+      const int index = requireBody(model, b.body, name);
+      tracked.push_back({index, b.weight, jointChain(model, index)});
+    }
+    return std::make_shared<GeodesicOrientationTerm>(std::move(name), std::move(tracked), std::move(bodies), weight,
+                                                     terminal_weight);
+  }
   std::vector<AttachedVector> vectors;
   for (const TrackedBody& b : bodies) {
     checkWeight(b.weight, "cost term '" + name + "': body '" + b.body + "'");
@@ -256,6 +354,8 @@ std::vector<TrackedBody> trackedBodies(const CostModel& cost) {
   for (const auto& term : cost.terms)
     if (const auto* t = dynamic_cast<const BodyOrientationTerm*>(term.get()))
       out.insert(out.end(), t->bodies_.begin(), t->bodies_.end());
+    else if (const auto* g = dynamic_cast<const GeodesicOrientationTerm*>(term.get()))
+      out.insert(out.end(), g->bodies_.begin(), g->bodies_.end());
   return out;
 }
 

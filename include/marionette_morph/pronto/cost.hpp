@@ -149,16 +149,22 @@ std::shared_ptr<const CostTerm> makeStateTracking(std::string name, Vector weigh
 /// (u - u_d(t))' diag(weights) (u - u_d(t)).
 std::shared_ptr<const CostTerm> makeInputTracking(std::string name, Vector weights, double weight = 1.0);
 
-/// A body whose world orientation is tracked, with its weight (1 / rad^2 for small
-/// errors: weight * |R - R_d|_F^2 ~ 2 weight theta^2).
+/// A body whose world orientation is tracked, with its weight (chordal: weight *
+/// |R - R_d|_F^2 ~ 2 weight theta^2 for small errors; geodesic: weight * theta^2).
 struct TrackedBody {
   std::string body;
   double weight = 1.0;
 };
-/// sum_b weight_b |R_b(q) - R_b(q_d(t))|_F^2.
+/// How an orientation error is measured: kChordal, |R - R_d|_F^2 = 4 (1 - cos theta)
+/// (about 2 theta^2 for small errors; flat and concave near a half turn), or
+/// kGeodesic, theta^2 = |log(R R_d')|^2 (rad^2; convex in theta up to a half turn).
+enum class OrientationMetric { kChordal, kGeodesic };
+/// sum_b weight_b |R_b(q) - R_b(q_d(t))|_F^2 (chordal), or sum_b weight_b theta_b^2
+/// (geodesic: theta_b the angle of R_b(q) R_b(q_d(t))').
 std::shared_ptr<const CostTerm> makeBodyOrientation(const Model& model, std::string name,
                                                     std::vector<TrackedBody> bodies, double weight = 1.0,
-                                                    double terminal_weight = 1.0);
+                                                    double terminal_weight = 1.0,
+                                                    OrientationMetric metric = OrientationMetric::kChordal);
 
 /// A point fixed on a body (offset in the body's frame, m), with its weight (1 / m^2).
 struct TrackedPoint {
