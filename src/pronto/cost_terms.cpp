@@ -174,12 +174,22 @@ class TensionEffort : public CostTerm {
   double inverse_;
 };
 
+/// What a term built by makeBodyOrientation tracks, whichever its metric (the report's
+/// orientation errors: trackedBodies).
+struct TracksBodies {
+  std::vector<TrackedBody> bodies_;
+};
+/// A tracked body resolved on the model: its index, weight and joint chain.
+struct ResolvedBody {
+  int body;
+  double weight;
+  std::vector<int> chain;
+};
 /// Marks a term built by makeBodyOrientation / makeBodyPosition with what it tracks.
-class BodyOrientationTerm : public AttachedVectorsTerm {
+class BodyOrientationTerm : public AttachedVectorsTerm, public TracksBodies {
  public:
   BodyOrientationTerm(std::string name, std::vector<AttachedVector> v, std::vector<TrackedBody> bodies, double w, double tw)
-      : AttachedVectorsTerm(std::move(name), std::move(v), w, tw), bodies_(std::move(bodies)) {}
-  std::vector<TrackedBody> bodies_;
+      : AttachedVectorsTerm(std::move(name), std::move(v), w, tw), TracksBodies{std::move(bodies)} {}
 };
 /// sum_b weight_b theta_b^2 with theta_b = |log(R_b(q) R_b(q_d)')| (rad), the angle of
 /// the rotation between the body and its desired orientation (makeBodyOrientation,
@@ -193,22 +203,17 @@ class BodyOrientationTerm : public AttachedVectorsTerm {
 /// Unlike |R - R_d|_F^2 = 4 (1 - cos theta), convex in theta up to theta = pi: its
 /// slope does not vanish on a half-turn error (where the Frobenius form is at its
 /// maximum and concave), so a limb a half turn off is still pulled round.
-class GeodesicOrientationTerm : public CostTerm {
+class GeodesicOrientationTerm : public CostTerm, public TracksBodies {
  public:
-  struct Body {
-    int body;
-    double weight;
-    std::vector<int> chain;
-  };
-  GeodesicOrientationTerm(std::string name, std::vector<Body> tracked, std::vector<TrackedBody> bodies, double w,
+  GeodesicOrientationTerm(std::string name, std::vector<ResolvedBody> tracked, std::vector<TrackedBody> bodies, double w,
                           double tw)
-      : CostTerm(std::move(name), w, tw), bodies_(std::move(bodies)), tracked_(std::move(tracked)) {}
+      : CostTerm(std::move(name), w, tw), TracksBodies{std::move(bodies)}, tracked_(std::move(tracked)) {}
 
   double value(CostData& data) const override {
     const BodyFrames& at = data.frames();
     const BodyFrames& desired = data.desiredFrames();
     double sum = 0.0;
-    for (const Body& b : tracked_) {
+    for (const ResolvedBody& b : tracked_) {
       const double theta = rotationError(at, desired, b.body).norm();
       sum += b.weight * theta * theta;
     }
@@ -220,7 +225,7 @@ class GeodesicOrientationTerm : public CostTerm {
     const BodyFrames& at = data.frames();
     const BodyFrames& desired = data.desiredFrames();
     const auto& descriptions = model.description().bodies;
-    for (const Body& b : tracked_) {
+    for (const ResolvedBody& b : tracked_) {
       const Vector3 phi = rotationError(at, desired, b.body);
       const double s = 2.0 * scale * b.weight;
       // The chain's angular Jacobian columns (prismatic joints: none).
@@ -249,8 +254,6 @@ class GeodesicOrientationTerm : public CostTerm {
     }
   }
 
-  std::vector<TrackedBody> bodies_;
-
  private:
   /// phi = theta axis of R R_d' (world frame), theta in [0, pi].
   static Vector3 rotationError(const BodyFrames& at, const BodyFrames& desired, int body) {
@@ -266,7 +269,7 @@ class GeodesicOrientationTerm : public CostTerm {
                                   : 1.0 / (theta * theta) - std::cos(0.5 * theta) / (2.0 * theta * std::sin(0.5 * theta));
     return Matrix3::Identity() - 0.5 * hat + c * hat * hat;
   }
-  std::vector<Body> tracked_;
+  std::vector<ResolvedBody> tracked_;
 };
 class BodyPositionTerm : public AttachedVectorsTerm {
  public:
@@ -292,23 +295,19 @@ std::shared_ptr<const CostTerm> makeInputTracking(std::string name, Vector weigh
 std::shared_ptr<const CostTerm> makeBodyOrientation(const Model& model, std::string name,
                                                     std::vector<TrackedBody> bodies, double weight,
                                                     double terminal_weight, OrientationMetric metric) {
-  if (metric == OrientationMetric::kGeodesic) {
-    std::vector<GeodesicOrientationTerm::Body> tracked;
-    for (const TrackedBody& b : bodies) {
-      checkWeight(b.weight, "cost term '" + name + "': body '" + b.body + "'");
-      const int index = requireBody(model, b.body, name);
-      tracked.push_back({index, b.weight, jointChain(model, index)});
-    }
-    return std::make_shared<GeodesicOrientationTerm>(std::move(name), std::move(tracked), std::move(bodies), weight,
-                                                     terminal_weight);
-  }
-  std::vector<AttachedVector> vectors;
+  std::vector<ResolvedBody> tracked;  // each body checked once, whichever the metric
   for (const TrackedBody& b : bodies) {
     checkWeight(b.weight, "cost term '" + name + "': body '" + b.body + "'");
     const int index = requireBody(model, b.body, name);
-    for (int axis = 0; axis < 3; ++axis)  // |R - R_d|_F^2: the three columns
-      vectors.push_back({index, Vector3::Unit(axis), Attachment::kDirection, b.weight, jointChain(model, index)});
+    tracked.push_back({index, b.weight, jointChain(model, index)});
   }
+  if (metric == OrientationMetric::kGeodesic)
+    return std::make_shared<GeodesicOrientationTerm>(std::move(name), std::move(tracked), std::move(bodies), weight,
+                                                     terminal_weight);
+  std::vector<AttachedVector> vectors;
+  for (const ResolvedBody& b : tracked)
+    for (int axis = 0; axis < 3; ++axis)  // |R - R_d|_F^2: the three columns
+      vectors.push_back({b.body, Vector3::Unit(axis), Attachment::kDirection, b.weight, b.chain});
   return std::make_shared<BodyOrientationTerm>(std::move(name), std::move(vectors), std::move(bodies), weight,
                                                terminal_weight);
 }
@@ -352,10 +351,8 @@ std::shared_ptr<const CostTerm> makeTensionEffort(const Model& model, std::strin
 std::vector<TrackedBody> trackedBodies(const CostModel& cost) {
   std::vector<TrackedBody> out;
   for (const auto& term : cost.terms)
-    if (const auto* t = dynamic_cast<const BodyOrientationTerm*>(term.get()))
+    if (const auto* t = dynamic_cast<const TracksBodies*>(term.get()))
       out.insert(out.end(), t->bodies_.begin(), t->bodies_.end());
-    else if (const auto* g = dynamic_cast<const GeodesicOrientationTerm*>(term.get()))
-      out.insert(out.end(), g->bodies_.begin(), g->bodies_.end());
   return out;
 }
 
