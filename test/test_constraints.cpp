@@ -170,6 +170,16 @@ SolverResult solveFromRest(const MorphConfig& config, const MorphProblem& proble
                                 Vector::Zero(problem.model->numInput())));
 }
 
+/// The arm's config with its string's min_tension set (N) and room for the barrier's phases.
+MorphConfig armWithMinTension(double min_tension, int max_iterations) {
+  MorphConfig config = loadMorphConfig("paper_arm");
+  ModelDescription d = config.model->description();
+  d.strings[0].min_tension = min_tension;
+  config.model = std::make_shared<const Model>(d);
+  config.options.max_iterations = max_iterations;
+  return config;
+}
+
 TEST(TautStrings, AnArmLoweredFasterThanItFallsPushesWhenBilateralAndStaysTautByDefault) {
   MorphConfig taut = loadMorphConfig("paper_arm"), bilateral = taut;
   ASSERT_TRUE(taut.taut_strings) << "the arm's config keeps the default";
@@ -220,11 +230,7 @@ TEST(TautStrings, AnArmLoweredFasterThanItFallsPushesWhenBilateralAndStaysTautBy
 TEST(TautStrings, AStringThatCannotBeKeptTautEndsSayingSoWithTheLeastViolatingAdmissibleResult) {
   // min_tension 3 N on an arm that weighs 0.98 N: no motion keeps it (the hanging arm's
   // string carries 0.196 N), over the first 2.5 s of the drop.
-  MorphConfig config = loadMorphConfig("paper_arm");
-  ModelDescription d = config.model->description();
-  d.strings[0].min_tension = 3.0;
-  config.model = std::make_shared<const Model>(d);
-  config.options.max_iterations = 300;
+  MorphConfig config = armWithMinTension(3.0, 300);
   config.options.barrier_extra_phases = 1;
   SourceMotion motion = fastDrop();
   const int n = 251;
@@ -241,6 +247,36 @@ TEST(TautStrings, AStringThatCannotBeKeptTautEndsSayingSoWithTheLeastViolatingAd
   EXPECT_LT(s.least_tension[0], 3.0);
   EXPECT_FALSE(s.below_min_tension_intervals[0].empty());
   EXPECT_GE(r.barrier_phases, 1);
+}
+
+TEST(TautStrings, AMotionTheArmPerformsExactlyButSlackGetsTheBarrierAllTheSame) {
+  // The desired motion is the rest pose held for 2 s: the bilateral optimum performs it
+  // at no cost (the initial trajectory itself), but its string carries 0.196 N, below a
+  // min_tension of 0.22 N. The barrier's weights scale with the tracking cost, here about
+  // 0: without a floor under that scale (SolverOptions::barrier_scale_state_error) the
+  // phases' objectives sat below what the integrations resolve and the solve ended at
+  // once with the string at 0.196 N. (With the floor the phases end converged at
+  // 0.22 N; with 0.21 N or 0.23 N they end taut to within 1e-4 N but with a violation of
+  // 2e-5 N or a failed search: what is asserted is what holds for all three.)
+  const MorphConfig config = armWithMinTension(0.22, 200);
+  SourceMotion motion;
+  motion.origin = "the rest pose held";
+  motion.joints = {"shoulder", "elbow"};
+  const int n = 201;
+  for (int i = 0; i < n; ++i) motion.times.push_back(0.01 * i);
+  motion.positions = Matrix(n, 2);
+  motion.positions.col(0).setConstant(0.0);
+  motion.positions.col(1).setConstant(0.5);
+  const MorphProblem problem = buildMorphProblem(config, motion);
+  ASSERT_TRUE(problem.constraints);
+  const SolverResult r = solveFromRest(config, problem);
+  ASSERT_FALSE(r.trajectory.x.empty()) << r.message;
+  EXPECT_GE(r.barrier_phases, 1);
+  EXPECT_GT(r.iterations, 5) << "the phases work: " << r.message;
+  const SampledResult s = sampleResult(problem, r.trajectory);
+  EXPECT_LT(s.max_loop_residual, 1e-9) << "admissible";
+  EXPECT_GE(s.least_tension[0], 0.22 - 1e-3) << "at " << s.least_tension_time[0] << " s: " << r.message;
+  EXPECT_GT(r.cost, 1e-3) << "the rest pose itself is not taut enough: the motion leaves it";
 }
 
 TEST(TautStrings, TheWavingOptimumIsTautAlreadyAndTheBarrierNeverEnters) {

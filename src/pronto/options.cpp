@@ -100,6 +100,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"barrier_weight_start", setter(o.barrier_weight_start)},
             {"barrier_weight_end", setter(o.barrier_weight_end)},
             {"barrier_relaxation_start", setter(o.barrier_relaxation_start)},
+            {"barrier_scale_state_error", setter(o.barrier_scale_state_error)},
             {"barrier_reduction", setter(o.barrier_reduction)},
             {"barrier_phase_tolerance", setter(o.barrier_phase_tolerance)},
             {"barrier_extra_phases", setter(o.barrier_extra_phases)},
@@ -142,6 +143,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.barrier_weight_start > 0) || !(o.barrier_weight_end > 0) || !(o.barrier_weight_end <= o.barrier_weight_start) ||
       !std::isfinite(o.barrier_weight_start))
     throw MorphError(where + ": barrier weights must be finite with 0 < barrier_weight_end <= barrier_weight_start");
+  if (!(o.barrier_scale_state_error > 0) || !std::isfinite(o.barrier_scale_state_error))
+    throw MorphError(where + ".barrier_scale_state_error: must be > 0");
   if (!(o.barrier_relaxation_start > 0) || !std::isfinite(o.barrier_relaxation_start))
     throw MorphError(where + ".barrier_relaxation_start: must be > 0");
   if (!(o.barrier_reduction > 0 && o.barrier_reduction < 1))

@@ -141,6 +141,16 @@ class SolveRun {
     }
   }
 
+  /// The cost of a state error of `absolute_tolerance` in every component, over the
+  /// horizon and at its end: the least cost an integration at that tolerance resolves
+  /// (and, of a larger error, a scale for the cost: ProntoSolver::solve's barrier weights).
+  /// (e' (H / 2) e for e of that size in every component is absolute_tolerance^2 tr(H) / 2,
+  /// with H the cost's Gauss-Newton Hessian: constant for the tracking terms, else taken
+  /// at the initial state.)
+  double costResolution(double absolute_tolerance) const {
+    return absolute_tolerance * absolute_tolerance *
+           ((problem_.end_time - problem_.start_time) * running_curvature_ + terminal_curvature_);
+  }
  private:
   SolverResult run(const TrajectoryPair& initial) {
     if (startFrom(initial)) return std::move(result_);
@@ -190,15 +200,6 @@ class SolveRun {
   bool cancelRequested() const { return cancel_ && cancel_->load(); }
   /// A cancel was asked for, or the wall-time budget (SolverOptions::max_wall_time) is spent.
   bool cancelled() const { return cancelRequested() || integrator_.pastDeadline(); }
-  /// The cost of a state error of `absolute_tolerance` in every component, over the
-  /// horizon and at its end: the least cost an integration at that tolerance resolves.
-  /// (e' (H / 2) e for e of that size in every component is absolute_tolerance^2 tr(H) / 2,
-  /// with H the cost's Gauss-Newton Hessian: constant for the tracking terms, else taken
-  /// at the initial state.)
-  double costResolution(double absolute_tolerance) const {
-    return absolute_tolerance * absolute_tolerance *
-           ((problem_.end_time - problem_.start_time) * running_curvature_ + terminal_curvature_);
-  }
   bool withinTolerance(double descent) const {
     return std::abs(descent) <= options_.tolerance * std::max(result_.cost, 1e-300);
   }
@@ -1097,7 +1098,12 @@ SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const
   std::optional<FeedbackGain> gain = unconstrained.takeRegulator();
   if (!result.constraint_report.feasible() && !finalStatus(result.status) && !result.trajectory.x.empty()) {
     const double horizon = std::max(problem_.end_time - problem_.start_time, 1e-9);
-    const double scale = std::max(std::abs(result.cost), 1e-12) / (horizon * set.count());
+    // The barrier's weights are in proportion to the tracking cost per second and
+    // constraint. A motion the marionette performs exactly (its cost about 0) would give
+    // weights whose barrier no integration resolves: there the scale is the cost of a
+    // state error of barrier_scale_state_error in every component.
+    const double least_scale = unconstrained.costResolution(options_.barrier_scale_state_error);
+    const double scale = std::max(std::abs(result.cost), least_scale) / (horizon * set.count());
     const double eps_end = options_.barrier_weight_end * scale;
     double eps = options_.barrier_weight_start * scale;
     double delta = options_.barrier_relaxation_start;

@@ -250,6 +250,11 @@ struct SolverOptions {
   double barrier_weight_start = 1e-2;
   double barrier_weight_end = 1e-5;
   double barrier_relaxation_start = 0.1;
+  /// The least tracking cost the barrier's weights scale with: that of a state error of
+  /// this size (rad, m, and per s) in every component over the horizon, by the cost's
+  /// Gauss-Newton curvature. It serves a motion that the marionette performs exactly
+  /// (its tracking cost about 0) but with a string below its min_tension.
+  double barrier_scale_state_error = 0.01;
   double barrier_reduction = 0.1;
   double barrier_phase_tolerance = 1e-4;
   /// Phases at the final weight that only lower delta, for an iterate still infeasible
