@@ -135,15 +135,22 @@ output_rate: 100
 source_smoothing_hz: 5
 optimizer:
   # cmu-01_01's 10 s window converges in 37 iterations; cmu-05_12's (its Newton model has
-  # conjugate points at 3 to 8 s, so it descends by conjugate directions only) in 85.
-  max_iterations: 100
+  # conjugate points at 3 to 8 s, so it descends by conjugate directions only) in 85;
+  # cmu-01_01 from 10 to 20 s (the actor turns round) in 141.
+  max_iterations: 200
   # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
   # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
   # Their steps are set by accuracy: 1e-4 halves them against 1e-6 (the same iterations).
-  riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4}
+  # At most 2000 steps a second (10 times what the CMU windows' iterates take): along a
+  # stiff iterate (near a configuration where the dynamics are singular: string
+  # tracking's first iterate on cmu-01_01 from 10 to 20 s took 97,844 steps, 19.7 s and
+  # GBs of gains) the steepest direction's Riccati is solved by BDF instead (3873 steps,
+  # 4.1 s there).
+  riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4, max_steps_per_second: 2000}
   # The regulator Riccati too (Adams; its steps are set by stability, not accuracy):
-  # 10 ms steps at most.
-  regulator_integration: {stiff: false, max_step: 0.01}
+  # 10 ms steps at most, 2000 a second (about 4 times what the CMU windows' iterates
+  # take), else by BDF (the same first iterate: 4804 steps, where Adams ran out of 219,843).
+  regulator_integration: {stiff: false, max_step: 0.01, max_steps_per_second: 2000}
   # The direction's forward pass (Adams) at the package's default accuracy: 1e-6, its
   # record refined where the grid's Hermite misses it (record_refinement 3). The line
   # search adds the recorded direction to the iterate, and near the optimum Newton's

@@ -57,6 +57,18 @@ class WavingResult : public ::testing::Test {
     delete reports_;
     delete waving_;
   }
+  /// The waving morph's iteration 0 with `options` changed as given, from string tracking.
+  static SolverResult firstIterationFromStringTracking(SolverOptions options) {
+    options.initial_guess = "string_tracking";
+    options.max_iterations = 0;
+    return ProntoSolver(waving_->problem, options).solve(waving_->initial);
+  }
+  /// r started from the given curve, as the benchmark's run did.
+  static void expectTheGivenStart(const SolverResult& r) {
+    EXPECT_EQ(r.initial_guess, "given");
+    ASSERT_FALSE(r.history.empty());
+    EXPECT_NEAR(r.history.front().cost, result_->history.front().cost, 1e-6 * result_->history.front().cost);
+  }
   static WavingMorph* waving_;
   static SolverResult* result_;
   static SampledResult* samples_;
@@ -973,15 +985,46 @@ TEST_F(WavingResult, AStringTrackingThatFailsFallsBackToTheGivenCurveAndSaysWhy)
   // A step budget the quiet rest trajectory fits in (409 steps) and the string
   // tracking does not: the solve starts from the given curve, and its message says why.
   SolverOptions options = waving_->config.options;
-  options.initial_guess = "string_tracking";
   options.state_integration.max_steps = 700;
-  options.max_iterations = 0;
-  const SolverResult r = ProntoSolver(waving_->problem, options).solve(waving_->initial);
-  EXPECT_EQ(r.initial_guess, "given");
+  const SolverResult r = firstIterationFromStringTracking(options);
   EXPECT_NE(r.message.find("string tracking projection: more than 700 steps"), std::string::npos) << r.message;
   EXPECT_EQ(r.initial_guess_failure.rfind("string tracking projection: more than 700 steps", 0), 0u) << r.initial_guess_failure;
+  expectTheGivenStart(r);
+}
+
+TEST_F(WavingResult, AStringTrackingWhoseFirstIterationFailsFallsBackToTheGivenCurveAndSaysWhy) {
+  // String tracking simulates, but the regulator Riccati along it does not fit a step
+  // budget that the one along the rest trajectory fits in (measured: 907 and 349 steps
+  // of 600): the solve starts again from the given curve, and its message says why.
+  SolverOptions options = waving_->config.options;
+  options.regulator_integration.max_steps = 600;
+  const SolverResult r = firstIterationFromStringTracking(options);
+  EXPECT_EQ(r.status, SolverStatus::kIterationLimit) << r.message;
+  const std::string said = "string tracking's first iteration failed: ";
+  EXPECT_EQ(r.initial_guess_failure.rfind(said, 0), 0u) << r.initial_guess_failure;
+  EXPECT_NE(r.initial_guess_failure.find("regulator Riccati"), std::string::npos) << r.initial_guess_failure;
+  EXPECT_NE(r.message.find(said), std::string::npos) << r.message;
+  expectTheGivenStart(r);
+}
+
+TEST_F(WavingResult, RiccatisWhoseAdamsStepsRunOutOfBudgetAreSolvedByBdfWithTheSameDirection) {
+  // At the rest start the arm's Riccatis take Adams 1636 steps (the regulator) and 4463
+  // (the steepest direction), BDF 349 and 643 (measured). With a budget of 1000 both
+  // Adams passes run out, as on a stiff iterate of the puppet's, and BDF finishes them:
+  // the first iteration's steepest Dh.zeta is the default's (BDF) to the Riccati's
+  // tolerance. Without that fall-back the solve ends failed at iteration 0.
+  SolverOptions options = waving_->config.options;
+  for (IntegratorSettings* s : {&options.regulator_integration, &options.riccati_integration}) {
+    s->stiff = false;
+    s->max_steps = 1000;
+  }
+  options.max_iterations = 0;
+  const SolverResult r = ProntoSolver(waving_->problem, options).solve(waving_->initial);
+  EXPECT_EQ(r.status, SolverStatus::kIterationLimit) << r.message;
   ASSERT_FALSE(r.history.empty());
-  EXPECT_NEAR(r.history.front().cost, result_->history.front().cost, 1e-6 * result_->history.front().cost);
+  const IterationReport& first = result_->history.front();
+  EXPECT_NEAR(r.history.front().cost, first.cost, 1e-6 * first.cost);
+  EXPECT_NEAR(r.history.front().descent, first.descent, 1e-3 * std::abs(first.descent));
 }
 
 TEST_F(WavingResult, RegulatorsAreKeptOnlyAfterFullStepsThatLoweredTheCostByLittle) {

@@ -1011,12 +1011,26 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   // spline (the regulator's steps are longer than the grid's spacing).
   IntegratorSettings settings = options.regulator_integration;
   settings.report_every_step = true;
-  const IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
-                                                      y_end, {pb.end_time}, settings, nullptr, cancel);
+  IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
+                                                y_end, {pb.end_time}, settings, nullptr, cancel);
+  // Adams steps are bound by stability: where the linearization turns stiff (an iterate
+  // near a configuration where the dynamics are singular) they shrink without end. Then
+  // BDF with the Riccati's structured Newton solver, which such steps do not bind.
+  std::optional<RegulatorRiccati> stiff_system;
+  if (run.status == IntegrationStatus::kFailed && !settings.stiff) {
+    settings.stiff = true;
+    settings.structured_newton = true;
+    stiff_system.emplace(local, options);
+    const IntegrationOutcome first = run;
+    run = integrator.integrate(*stiff_system, pb.end_time + options.regulator_lead_time, pb.start_time, y_end,
+                               {pb.end_time}, settings, nullptr, cancel);
+    if (!run.ok() && run.status != IntegrationStatus::kCancelled)
+      run.message = "by Adams steps: " + first.message + "; by BDF: " + run.message;
+  }
   LqOutcome out = outcomeOf(run, "regulator Riccati");
   out.riccati_steps = run.steps;
   if (!out.ok) return out;
-  gain = FeedbackGain(pb.model->numInput(), n, system.gains_.build());
+  gain = FeedbackGain(pb.model->numInput(), n, (stiff_system ? *stiff_system : system).gains_.build());
   return out;
 }
 
@@ -1124,6 +1138,21 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
     riccati.resumeFrom(from, y_from);
     riccati.gains.dropLastBelow(from - 1e-12);
     weights.reset();
+  }
+  // A steepest direction's Adams steps that ran out of budget on a stiff linearization
+  // (as the regulator's, solveRegulator): again by BDF with the structured solver.
+  if (!newton && run.status == IntegrationStatus::kFailed && !settings.stiff) {
+    IntegratorSettings stiff = settings;
+    stiff.stiff = true;
+    stiff.structured_newton = true;
+    riccati.resumeFrom(pb.end_time, y_end);
+    riccati.gains.dropLastBelow(pb.end_time - 1e-12);
+    weights.reset();
+    const std::string adams = run.message;
+    run = integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, {}, stiff, nullptr, cancel);
+    steps += run.steps;
+    if (!run.ok() && run.status != IntegrationStatus::kCancelled)
+      run.message = "by Adams steps: " + adams + "; by BDF: " + run.message;
   }
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = steps;

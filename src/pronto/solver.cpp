@@ -8,6 +8,7 @@
 #include <exception>
 #include <future>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <thread>
 
@@ -1043,12 +1044,39 @@ std::string describeViolation(const Model& model, const ConstraintSet& set, cons
     std::snprintf(text, sizeof text, ": %.4g m outside at %.3f s", -report.least_margin * set.scale(j), report.least_time);
   return set.describe(model, j) + text;
 }
+
+/// The unconstrained solve. String tracking's first iterate can be admissible and still
+/// fail the first iteration (its regulator Riccati blowing up along it: cmu-01_01 from 10
+/// to 20 s, at 3.9 s): then the solve starts again from the given curve, as when string
+/// tracking cannot be simulated, the result saying why. `run` gets the solve that gave
+/// the result.
+SolverResult solveUnconstrained(const MorphProblem& problem, const SolverOptions& options,
+                                const IterationCallback& callback, const std::atomic<bool>* cancel,
+                                const TrajectoryPair& initial, std::unique_ptr<SolveRun>& run) {
+  run = std::make_unique<SolveRun>(problem, options, callback, cancel);
+  SolverResult result = run->solve(initial);
+  const bool cancelled = cancel && cancel->load();
+  if (result.status != SolverStatus::kFailed || result.initial_guess != "string_tracking" || result.iterations > 0 ||
+      cancelled)
+    return result;
+  SolverOptions given = options;
+  given.initial_guess = "given";
+  run = std::make_unique<SolveRun>(problem, given, callback, cancel);
+  SolverResult again = run->solve(initial);
+  again.initial_guess_failure = "string tracking's first iteration failed: " + result.message;
+  again.message += " (initial guess: the given curve; " + again.initial_guess_failure + ")";
+  again.wall_time_s += result.wall_time_s;
+  return again;
+}
+
 }  // namespace
 
 SolverResult ProntoSolver::solve(const TrajectoryPair& initial, const IterationCallback& callback,
                                  const std::atomic<bool>* cancel) {
-  if (!problem_.constraints || problem_.constraints->empty())
-    return SolveRun(problem_, options_, callback, cancel).solve(initial);
+  if (!problem_.constraints || problem_.constraints->empty()) {
+    std::unique_ptr<SolveRun> run;
+    return solveUnconstrained(problem_, options_, callback, cancel, initial, run);
+  }
   return solveConstrained(initial, callback, cancel);
 }
 
@@ -1090,8 +1118,9 @@ SolverResult ProntoSolver::solveConstrained(const TrajectoryPair& initial, const
     iterations += phase.iterations;
   };
 
-  SolveRun unconstrained(problem_, options_, relay, cancel);
-  SolverResult result = unconstrained.solve(initial);
+  std::unique_ptr<SolveRun> unconstrained_run;
+  SolverResult result = solveUnconstrained(problem_, options_, relay, cancel, initial, unconstrained_run);
+  SolveRun& unconstrained = *unconstrained_run;
   const std::string initial_guess = result.initial_guess, initial_failure = result.initial_guess_failure;
   absorb(result);
   result.constraint_report = checkConstraints(model, set, result.trajectory.x, result.trajectory.u);

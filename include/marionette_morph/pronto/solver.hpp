@@ -106,7 +106,8 @@ struct SolverResult {
   double objective() const { return cost + constraint_cost; }
   int iterations = 0;          ///< accepted steps
   /// The first iterate's origin: "given" (solve's curve) or "string_tracking"
-  /// (SolverOptions::initial_guess; a failed string tracking falls back to "given").
+  /// (SolverOptions::initial_guess; a string tracking that cannot be simulated, or whose
+  /// first iteration fails, falls back to "given").
   std::string initial_guess;
   /// Why the options' string tracking did not start the solve ("" if it did, or was not
   /// asked for); also at the end of `message`.
