@@ -1000,7 +1000,7 @@ TEST_F(WavingResult, AStringTrackingWhoseFirstIterationFailsFallsBackToTheGivenC
   options.regulator_integration.max_steps = 600;
   const SolverResult r = firstIterationFromStringTracking(options);
   EXPECT_EQ(r.status, SolverStatus::kIterationLimit) << r.message;
-  const std::string said = "string tracking's first iteration failed: ";
+  const std::string said = "the solve from string tracking ended failed after 0 iterations: ";
   EXPECT_EQ(r.initial_guess_failure.rfind(said, 0), 0u) << r.initial_guess_failure;
   EXPECT_NE(r.initial_guess_failure.find("regulator Riccati"), std::string::npos) << r.initial_guess_failure;
   EXPECT_NE(r.message.find(said), std::string::npos) << r.message;

@@ -230,7 +230,11 @@ class GeodesicOrientationTerm : public CostTerm, public TracksBodies {
       const double s = 2.0 * scale * b.weight;
       // The chain's angular Jacobian columns (prismatic joints: none).
       const int n = static_cast<int>(b.chain.size());
-      Eigen::Matrix<double, 3, Eigen::Dynamic> jac(3, n);
+      // Per-thread buffers: no allocation per evaluation once sized (the terms are
+      // shared by the solver's threads).
+      thread_local Eigen::Matrix<double, 3, Eigen::Dynamic> jac, jl_inv_jac;
+      thread_local Matrix h;
+      jac.resize(3, n);
       for (int k = 0; k < n; ++k) {
         const int i = b.chain[k];
         jac.col(k) = descriptions[i].joint_type == JointType::kRevolute ? at.axis[i] : Vector3::Zero();
@@ -238,15 +242,16 @@ class GeodesicOrientationTerm : public CostTerm, public TracksBodies {
       }
       if (!hessian) continue;
       const Matrix3 jl_inv = inverseLeftJacobian(phi);
-      Matrix h(n, n);
+      h.resize(n, n);
+      jl_inv_jac.noalias() = jl_inv * jac;
       if (*hessian == Hessian::kGaussNewton) {
-        const Eigen::Matrix<double, 3, Eigen::Dynamic> m = jl_inv * jac;
-        h.noalias() = m.transpose() * m;
+        h.noalias() = jl_inv_jac.transpose() * jl_inv_jac;
       } else {
-        h.noalias() = jac.transpose() * jl_inv * jac;
+        h.noalias() = jac.transpose() * jl_inv_jac;
         for (int k = 1; k < n; ++k)  // T: the axes below turn with the joints above
           for (int l = 0; l < k; ++l) h(k, l) += phi.dot(jac.col(l).cross(jac.col(k)));
-        h = (0.5 * (h + h.transpose())).eval();  // symmetric but for round-off
+        for (int k = 1; k < n; ++k)  // symmetric but for round-off
+          for (int l = 0; l < k; ++l) h(k, l) = h(l, k) = 0.5 * (h(k, l) + h(l, k));
       }
       for (int k = 0; k < n; ++k)
         for (int l = 0; l < n; ++l)

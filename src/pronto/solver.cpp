@@ -1046,24 +1046,28 @@ std::string describeViolation(const Model& model, const ConstraintSet& set, cons
 }
 
 /// The unconstrained solve. String tracking's first iterate can be admissible and still
-/// fail the first iteration (its regulator Riccati blowing up along it: cmu-01_01 from 10
-/// to 20 s, at 3.9 s): then the solve starts again from the given curve, as when string
-/// tracking cannot be simulated, the result saying why. `run` gets the solve that gave
-/// the result.
+/// lead nowhere: on cmu-01_01 from 10 to 20 s its strings push with 19 kN and the line
+/// search fails after 6 iterations, where the rest start converges. When a solve from
+/// string tracking ends failed or with a failed line search, it starts again from the
+/// given curve (as when string tracking cannot be simulated), the result saying why;
+/// the second solve has what is left of the wall-time budget. `run` gets the solve that
+/// gave the result.
 SolverResult solveUnconstrained(const MorphProblem& problem, const SolverOptions& options,
                                 const IterationCallback& callback, const std::atomic<bool>* cancel,
                                 const TrajectoryPair& initial, std::unique_ptr<SolveRun>& run) {
   run = std::make_unique<SolveRun>(problem, options, callback, cancel);
   SolverResult result = run->solve(initial);
   const bool cancelled = cancel && cancel->load();
-  if (result.status != SolverStatus::kFailed || result.initial_guess != "string_tracking" || result.iterations > 0 ||
-      cancelled)
-    return result;
+  const bool failed =
+      result.status == SolverStatus::kFailed || result.status == SolverStatus::kLineSearchFailed;
+  if (!failed || result.initial_guess != "string_tracking" || cancelled) return result;
   SolverOptions given = options;
   given.initial_guess = "given";
+  if (options.max_wall_time > 0) given.max_wall_time = std::max(options.max_wall_time - result.wall_time_s, 1e-3);
   run = std::make_unique<SolveRun>(problem, given, callback, cancel);
   SolverResult again = run->solve(initial);
-  again.initial_guess_failure = "string tracking's first iteration failed: " + result.message;
+  again.initial_guess_failure = "the solve from string tracking ended " + std::string(toString(result.status)) +
+                                " after " + std::to_string(result.iterations) + " iterations: " + result.message;
   again.message += " (initial guess: the given curve; " + again.initial_guess_failure + ")";
   again.wall_time_s += result.wall_time_s;
   return again;

@@ -26,8 +26,9 @@ struct SolverOptions {
   /// whose strings play the map's string motion while its joints swing freely
   /// (projectStringTracking, string_tracking_bandwidth): the desired inputs with a
   /// critically damped feedback that brings the kinematic variables onto the desired
-  /// ones from any initial state. If that simulation fails (blows up), the given curve
-  /// is used and the result's message says why. On the arm it needs fewer iterations
+  /// ones from any initial state. If that simulation fails (blows up), or the solve from
+  /// it ends failed or with a failed line search, the given curve is used (the solve
+  /// again) and the result's message says why. On the arm it needs fewer iterations
   /// (the robustness sweep: 14 of 17 converging motions 1 to 7 fewer, the 10 s waving
   /// morph 7 against 12; 3 noisy ones 2 to 4 more, the same optima to 3e-5), on the puppet's
   /// windows it is mixed (the 0 to 0.5 s CMU window's first line search fails).

@@ -107,7 +107,7 @@ struct SolverResult {
   int iterations = 0;          ///< accepted steps
   /// The first iterate's origin: "given" (solve's curve) or "string_tracking"
   /// (SolverOptions::initial_guess; a string tracking that cannot be simulated, or whose
-  /// first iteration fails, falls back to "given").
+  /// solve ends failed or with a failed line search, falls back to "given").
   std::string initial_guess;
   /// Why the options' string tracking did not start the solve ("" if it did, or was not
   /// asked for); also at the end of `message`.
