@@ -1014,8 +1014,9 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
                                                 y_end, {pb.end_time}, settings, nullptr, cancel);
   // Adams steps are bound by stability: where the linearization turns stiff (an iterate
-  // near a configuration where the dynamics are singular) they shrink without end. Then
-  // BDF with the Riccati's structured Newton solver, which such steps do not bind.
+  // near a configuration where the dynamics are singular) they shrink without end and
+  // run out of budget. Then the pass again by BDF with the Riccati's structured Newton
+  // solver, whose steps stiffness does not shorten.
   std::optional<RegulatorRiccati> stiff_system;
   if (run.status == IntegrationStatus::kFailed && !settings.stiff) {
     settings.stiff = true;
