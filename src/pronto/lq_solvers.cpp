@@ -446,6 +446,27 @@ LqOutcome outcomeOf(const IntegrationOutcome& run, const char* what) {
   return out;
 }
 
+/// A Riccati pass `integrate(settings)` by Adams steps that failed: Adams steps are bound
+/// by stability, and where the linearization turns stiff (an iterate near a
+/// configuration where the dynamics are singular) they shrink without end and run out
+/// of budget. Then `restart` (the pass's records dropped) and the pass again by BDF with
+/// the Riccati's structured Newton solver, whose steps stiffness does not shorten; `run`
+/// becomes its outcome (a failure names both) and `steps` counts both passes' steps.
+/// Nothing is done after a success, a cancel, or a pass that was BDF already.
+void retryByBdf(const IntegratorSettings& settings, IntegrationOutcome& run, long& steps,
+                const std::function<void()>& restart,
+                const std::function<IntegrationOutcome(const IntegratorSettings&)>& integrate) {
+  if (run.status != IntegrationStatus::kFailed || settings.stiff) return;
+  IntegratorSettings stiff = settings;
+  stiff.stiff = true;
+  stiff.structured_newton = true;
+  restart();
+  const std::string adams = run.message;
+  run = integrate(stiff);
+  steps += run.steps;
+  if (run.status == IntegrationStatus::kFailed) run.message = "by Adams steps: " + adams + "; by BDF: " + run.message;
+}
+
 /// Jacobian of a Riccati right-hand side with respect to packed P: the Lyapunov
 /// operator E -> -(Acl' E + E Acl), one column per packed entry (k, l), k <= l, with
 /// E = e_k e_l' + e_l e_k' (k < l) or e_k e_k'. Also (if bv is given) the affine
@@ -1011,27 +1032,17 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   // spline (the regulator's steps are longer than the grid's spacing).
   IntegratorSettings settings = options.regulator_integration;
   settings.report_every_step = true;
-  IntegrationOutcome run = integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time,
-                                                y_end, {pb.end_time}, settings, nullptr, cancel);
-  // Adams steps are bound by stability: where the linearization turns stiff (an iterate
-  // near a configuration where the dynamics are singular) they shrink without end and
-  // run out of budget. Then the pass again by BDF with the Riccati's structured Newton
-  // solver, whose steps stiffness does not shorten.
-  std::optional<RegulatorRiccati> stiff_system;
-  if (run.status == IntegrationStatus::kFailed && !settings.stiff) {
-    settings.stiff = true;
-    settings.structured_newton = true;
-    stiff_system.emplace(local, options);
-    const IntegrationOutcome first = run;
-    run = integrator.integrate(*stiff_system, pb.end_time + options.regulator_lead_time, pb.start_time, y_end,
-                               {pb.end_time}, settings, nullptr, cancel);
-    if (!run.ok() && run.status != IntegrationStatus::kCancelled)
-      run.message = "by Adams steps: " + first.message + "; by BDF: " + run.message;
-  }
+  const auto integrate = [&](const IntegratorSettings& with) {
+    return integrator.integrate(system, pb.end_time + options.regulator_lead_time, pb.start_time, y_end,
+                                {pb.end_time}, with, nullptr, cancel);
+  };
+  IntegrationOutcome run = integrate(settings);
+  long steps = run.steps;
+  retryByBdf(settings, run, steps, [&] { system.gains_ = SplineBuilder(pb.model->numInput() * n); }, integrate);
   LqOutcome out = outcomeOf(run, "regulator Riccati");
-  out.riccati_steps = run.steps;
+  out.riccati_steps = steps;
   if (!out.ok) return out;
-  gain = FeedbackGain(pb.model->numInput(), n, (stiff_system ? *stiff_system : system).gains_.build());
+  gain = FeedbackGain(pb.model->numInput(), n, system.gains_.build());
   return out;
 }
 
@@ -1140,21 +1151,20 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
     riccati.gains.dropLastBelow(from - 1e-12);
     weights.reset();
   }
-  // A steepest direction's Adams steps that ran out of budget on a stiff linearization
-  // (as the regulator's, solveRegulator): again by BDF with the structured solver.
-  if (!newton && run.status == IntegrationStatus::kFailed && !settings.stiff) {
-    IntegratorSettings stiff = settings;
-    stiff.stiff = true;
-    stiff.structured_newton = true;
-    riccati.resumeFrom(pb.end_time, y_end);
-    riccati.gains.dropLastBelow(pb.end_time - 1e-12);
-    weights.reset();
-    const std::string adams = run.message;
-    run = integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, {}, stiff, nullptr, cancel);
-    steps += run.steps;
-    if (!run.ok() && run.status != IntegrationStatus::kCancelled)
-      run.message = "by Adams steps: " + adams + "; by BDF: " + run.message;
-  }
+  // A steepest direction's Adams pass that ran out of budget on a stiff linearization.
+  // (Newton's keeps its failure: a Riccati that stiffens on its way to a conjugate point
+  // is how an indefinite model shows.)
+  if (!newton)
+    retryByBdf(
+        settings, run, steps,
+        [&] {
+          riccati.resumeFrom(pb.end_time, y_end);
+          riccati.gains.dropLastBelow(pb.end_time - 1e-12);
+          weights.reset();
+        },
+        [&](const IntegratorSettings& with) {
+          return integrator.integrate(riccati, pb.end_time, pb.start_time, y_end, {}, with, nullptr, cancel);
+        });
   LqOutcome out = outcomeOf(run, newton ? "Newton descent Riccati" : "descent Riccati");
   out.riccati_steps = steps;
   out.failed_at = run.time_reached;
