@@ -149,7 +149,8 @@ optimizer:
   riccati_integration: {stiff: false, relative_tolerance: 1.0e-4, absolute_tolerance: 1.0e-4, max_steps_per_second: 2000}
   # The regulator Riccati too (Adams; its steps are set by stability, not accuracy):
   # 10 ms steps at most, 2000 a second (about 4 times what the CMU windows' iterates
-  # take), else by BDF (the same first iterate: 4804 steps, where Adams ran out of 219,843).
+  # take), else by BDF (the same first iterate: 4804 steps, where Adams given the default
+  # 20,000 a second ran out after 219,843).
   regulator_integration: {stiff: false, max_step: 0.01, max_steps_per_second: 2000}
   # The direction's forward pass (Adams) at the package's default accuracy: 1e-6, its
   # record refined where the grid's Hermite misses it (record_refinement 3). The line
