@@ -5,7 +5,7 @@ model: puppet
 # Strings that may push (the paper's bilateral problem). The taut problem (the
 # package's default, `strings: taut`: every tension at least its string's min_tension)
 # does not converge on the puppet's motion-capture windows yet: on cmu-01_01's 10 s
-# window (bilateral optimum in 37 iterations, tensions down to -335 N) the first two
+# window (bilateral optimum, tensions down to -335 N) the first two
 # barrier phases converge by Newton in 3 and 6 iterations, the third takes 44 and the
 # final weight's searches steps of 1/16 to 1/2000: 103 iterations in 308 s, unfinished.
 # Its 1 to 3 s window, given 300 iterations, ends constraints_violated after 93, one
@@ -117,7 +117,8 @@ cost_terms:
 # 10 s: after the first two Newton attempts, which escape near 9.7 s, every one escapes
 # near 0.7 s, and the conjugate directions stop at |Dh.zeta| 1.4 to 2.5x the tolerance
 # after 60 to 100 iterations); over two, Newton takes every step from iteration 31 (a
-# first short one at 23) and converges quadratically (37 iterations).
+# first short one at 23) and converges quadratically (37 iterations on the build this was
+# measured on; 34 to 40 now, Newton in the last 6 or 7).
 lead_in: 2.0
 
 # The projection operator's (regulator's) weights: the joint angles' as the paper's
@@ -134,9 +135,9 @@ output_rate: 100
 # string acceleration; a marionette cannot follow anything faster than this anyway.
 source_smoothing_hz: 5
 optimizer:
-  # cmu-01_01's 10 s window converges in 37 iterations; cmu-05_12's (its Newton model has
-  # conjugate points at 3 to 8 s, so it descends by conjugate directions only) in 85;
-  # cmu-01_01 from 10 to 20 s (the actor turns round) in 141.
+  # cmu-01_01's 10 s window converges in 34 iterations; cmu-05_12's (its Newton model has
+  # conjugate points at 3 to 8 s, so it descends by conjugate directions nearly alone) in
+  # 80; cmu-01_01 from 10 to 20 s (the actor turns round) in 168.
   max_iterations: 200
   # The packed Riccati has 80 * 81 / 2 = 3240 unknowns: a dense BDF Jacobian of that
   # size is out of reach, so the Riccati equations use Adams steps (no linear algebra).
@@ -152,6 +153,11 @@ optimizer:
   # take), else by BDF (the same first iterate: 4804 steps, where Adams given the default
   # 20,000 a second ran out after 219,843).
   regulator_integration: {stiff: false, max_step: 0.01, max_steps_per_second: 2000}
+  # Its gain kept every 5 ms (and where it moves by more than 1 %), not at each of those
+  # 2 to 3 ms steps: 1440 channels, about 100 MB a regulator otherwise, twice that with
+  # the line search's copy for its paired trial (cmu-05_12's 10 s window peaked at
+  # 548 MB against 797 to 854 MB).
+  regulator_gain_spacing: 0.005
   # The direction's forward pass (Adams) at the package's default accuracy: 1e-6, its
   # record refined where the grid's Hermite misses it (record_refinement 3). The line
   # search adds the recorded direction to the iterate, and near the optimum Newton's
@@ -176,7 +182,11 @@ optimizer:
   # 3, the default): on the grid alone, the same iterate re-projected with the next
   # regulator moved the cost by 1e-5 of it, the tolerance itself, and the searches near
   # the optimum found no step above that noise.
-  state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 3}
+  # The string effort's integrand (a cost on the tensions) in the projection's state,
+  # taken from each right-hand side's dynamics solve (quadrature_with_rhs): as a CVODES
+  # quadrature it cost a dynamics solve of its own at every step (an iteration of
+  # cmu-05_12's 10 s window 1.01 s against 0.88 s, alternating runs).
+  state_integration: {absolute_tolerance: 1.0e-7, record_refinement: 3, quadrature_with_rhs: true}
   # A firm projection: the regulator's input weight as the cost's (x1, not the default
   # x10) and its state weights x10.
   regulator_input_scale: 1.0

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <random>
 
 #include "marionette_morph/core/cubic_spline.hpp"
@@ -92,15 +93,90 @@ class QuietStateBusyIntegrand : public OdeSystem {
   }
 };
 
+/// The oscillator with its quadrature computed with the right-hand side
+/// (OdeSystem::quadratureWithRhs), counting which way it was asked for.
+class FusedOscillator : public Oscillator {
+ public:
+  using Oscillator::Oscillator;
+  bool quadratureWithRhs() const override { return true; }
+  bool rhsWithQuadrature(double t, const Vector& y, Vector& ydot, Vector& q) override {
+    ++fused_calls;
+    return rhs(t, y, ydot) && Oscillator::quadrature(t, y, q);
+  }
+  bool quadrature(double t, const Vector& y, Vector& q) override {
+    ++separate_calls;
+    return Oscillator::quadrature(t, y, q);
+  }
+  int fused_calls = 0, separate_calls = 0;
+};
+
+TEST(Cvodes, QuadraturesComputedWithTheRightHandSideRideInTheStateOfBdfAndRungeKutta) {
+  // With quadrature_with_rhs, BDF (dense) and explicit Runge-Kutta integrate them as
+  // state components: the same solution, integral and record as the separate quadrature,
+  // and quadrature() is never called. Adams keeps them as CVODES quadratures, and so
+  // does every method without the setting.
+  const double w = 2.0 * M_PI;
+  for (const int method : {0, 1, 2}) {  // BDF, explicit Runge-Kutta, Adams
+    SCOPED_TRACE(method == 0 ? "BDF" : method == 1 ? "explicit Runge-Kutta" : "Adams");
+    FusedOscillator osc(w);
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.explicit_runge_kutta = method == 1;
+    s.stiff = method != 2;
+    s.quadrature_with_rhs = true;
+    DenseTrajectory record;
+    const IntegrationOutcome out = integrator.integrate(osc, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s, &record);
+    ASSERT_TRUE(out.ok()) << out.message;
+    EXPECT_NEAR(out.final_state[0], std::cos(w * 2.0), 1e-6);
+    ASSERT_EQ(out.final_state.size(), 2);
+    ASSERT_EQ(out.quadrature.size(), 1);
+    EXPECT_NEAR(out.quadrature[0], 1.0 + std::sin(4 * w) / (4 * w), 1e-6);
+    ASSERT_EQ(record.dimension(), 2);
+    for (double t = 0.0; t <= 2.0; t += 0.0137) {
+      Vector y(2), yd(2);
+      record.evaluate(t, y, yd);
+      EXPECT_NEAR(y[0], std::cos(w * t), 1e-6) << t;
+    }
+    if (method == 2) {
+      EXPECT_GT(osc.separate_calls, 0);
+    } else {
+      EXPECT_EQ(osc.separate_calls, 0);
+      EXPECT_EQ(osc.fused_calls, out.rhs_evaluations);
+    }
+    FusedOscillator plain(w);
+    s.quadrature_with_rhs = false;
+    const IntegrationOutcome unfused = integrator.integrate(plain, 0.0, 2.0, Eigen::Vector2d(1.0, 0.0), grid(0, 2, 0.1), s);
+    ASSERT_TRUE(unfused.ok()) << unfused.message;
+    EXPECT_EQ(plain.fused_calls, 0);
+    EXPECT_NEAR(unfused.quadrature[0], out.quadrature[0], 1e-6);
+  }
+}
+
+/// QuietStateBusyIntegrand with the pulse computed with the right-hand side.
+class QuietStateBusyFusedIntegrand : public QuietStateBusyIntegrand {
+ public:
+  bool quadratureWithRhs() const override { return true; }
+  bool rhsWithQuadrature(double t, const Vector& y, Vector& ydot, Vector& q) override {
+    return rhs(t, y, ydot) && quadrature(t, y, q);
+  }
+};
+
 TEST(Cvodes, QuadraturesTakePartInTheStepControl) {
-  QuietStateBusyIntegrand system;
-  CvodesIntegrator integrator;
-  IntegratorSettings s;
-  s.max_step = 10.0;
-  const IntegrationOutcome out = integrator.integrate(system, 0.0, 10.0, Vector::Ones(1), {}, s);
-  ASSERT_TRUE(out.ok()) << out.message;
-  const double exact = (1.0 - std::exp(-10.0)) + 0.01 * std::sqrt(2.0 * M_PI);
-  EXPECT_NEAR(out.quadrature[0], exact, 1e-5 * exact);
+  // As CVODES quadratures and as state components (quadratureWithRhs) alike.
+  QuietStateBusyIntegrand separate;
+  QuietStateBusyFusedIntegrand fused;
+  for (OdeSystem* system : std::initializer_list<OdeSystem*>{&separate, &fused}) {
+    SCOPED_TRACE(system == &fused ? "with the right-hand side" : "quadrature");
+    CvodesIntegrator integrator;
+    IntegratorSettings s;
+    s.max_step = 10.0;
+    s.quadrature_with_rhs = true;  // (the plain quadrature ignores it)
+    const IntegrationOutcome out = integrator.integrate(*system, 0.0, 10.0, Vector::Ones(1), {}, s);
+    ASSERT_TRUE(out.ok()) << out.message;
+    const double exact = (1.0 - std::exp(-10.0)) + 0.01 * std::sqrt(2.0 * M_PI);
+    EXPECT_NEAR(out.quadrature[0], exact, 1e-5 * exact);
+    EXPECT_NEAR(out.final_state[0], std::exp(-10.0), 1e-6);
+  }
 }
 
 TEST(Cvodes, GridOnlyRecordsAndStepsEndingOnTheGrid) {

@@ -83,7 +83,11 @@ TEST(Puppet, ConjugateDirectionsAreWhatTheirDescentDerivativeSays) {
   tight.state_integration.absolute_tolerance = 1e-12;
   const ProjectionOutcome here = project(w.problem, base, &regulator, tight, integrator, nullptr);
   ASSERT_TRUE(here.ok) << here.message;
-  const double gamma = 1e-4;
+  // The step long enough for the projections' noise: at 1e-10 their costs (0.848 here)
+  // scatter by about 1e-8 (the string effort's integrand rides in the state, taken at
+  // each Newton iterate's right-hand side, not at the corrected state), 4 % of the
+  // difference at 1e-4; the second-order part at 1e-3 is 5e-4 of it.
+  const double gamma = 1e-3;
   const Curve along{&r.trajectory.x, &r.trajectory.u, &d.z, &d.v, gamma};
   const ProjectionOutcome trial = project(w.problem, along, &regulator, tight, integrator, nullptr);
   ASSERT_TRUE(trial.ok) << trial.message;

@@ -34,15 +34,24 @@ Vector3 lever(const BodyFrames& frames, int i, const Vector3& v, Attachment kind
 }
 }  // namespace
 
+void attachedJacobianColumns(const Model& model, const BodyFrames& frames, const std::vector<int>& chain,
+                             const Vector3& v, Attachment kind, Vector3* columns) {
+  for (size_t k = 0; k < chain.size(); ++k) {
+    const int i = chain[k];
+    if (revolute(model, i)) columns[k] = frames.axis[i].cross(lever(frames, i, v, kind));
+    else if (kind == Attachment::kPoint) columns[k] = frames.axis[i];
+    else columns[k].setZero();
+  }
+}
+
 void attachedJacobian(const Model& model, const BodyFrames& frames, const std::vector<int>& chain, const Vector3& v,
                       Attachment kind, Eigen::Ref<Matrix> jacobian) {
   jacobian.setZero();
-  for (const int i : chain) {
-    Vector3 column = Vector3::Zero();
-    if (revolute(model, i)) column = frames.axis[i].cross(lever(frames, i, v, kind));
-    else if (kind == Attachment::kPoint) column = frames.axis[i];
-    const int var = model.bodyVariable(i);
-    for (int k = 0; k < 3; ++k) jacobian(k, var) = column[k];  // (a 3-vector into a column by entries: no packet read past it)
+  std::vector<Vector3> columns(chain.size());
+  attachedJacobianColumns(model, frames, chain, v, kind, columns.data());
+  for (size_t k = 0; k < chain.size(); ++k) {
+    const int var = model.bodyVariable(chain[k]);
+    for (int r = 0; r < 3; ++r) jacobian(r, var) = columns[k][r];  // (a 3-vector into a column by entries: no packet read past it)
   }
 }
 

@@ -28,6 +28,9 @@ struct CvodesIntegrator::Impl {
   std::string last_error;    // from our callbacks: the root cause
   std::string solver_error;  // from CVODES' error handler
   long rhs_evaluations = 0;
+  /// The quadratures are state components n .. n + nq (OdeSystem::quadratureWithRhs);
+  /// y, ydot and quad keep the system's own sizes.
+  bool fused = false;
 };
 
 namespace {
@@ -145,13 +148,16 @@ int evaluateRhs(Impl& impl, realtype t, const double* y, double* ydot) {
     return -1;
   }
   try {
-    if (!impl.system->rhs(t, impl.y, impl.ydot)) return 1;
+    if (impl.fused ? !impl.system->rhsWithQuadrature(t, impl.y, impl.ydot, impl.quad)
+                   : !impl.system->rhs(t, impl.y, impl.ydot))
+      return 1;
   } catch (const std::exception& e) {
     impl.last_error = e.what();
     return -1;
   }
   if (!impl.ydot.allFinite()) return 1;
   Eigen::Map<Vector>(ydot, impl.ydot.size()) = impl.ydot;
+  if (impl.fused) Eigen::Map<Vector>(ydot + impl.ydot.size(), impl.quad.size()) = impl.quad;
   return 0;
 }
 
@@ -178,11 +184,13 @@ int quadCallback(realtype t, N_Vector y, N_Vector qdot, void* user) {
 
 int jacCallback(realtype t, N_Vector y, N_Vector, SUNMatrix jac, void* user, N_Vector, N_Vector, N_Vector) {
   auto* impl = static_cast<Impl*>(user);
-  impl->y = view(y);
-  const long n = SUNDenseMatrix_Rows(jac);
-  Eigen::Map<Matrix> j(SUNDenseMatrix_Data(jac), n, n);
+  const long n = impl->y.size();  // the system's (fused quadratures: no rows or columns)
+  impl->y = view(y).head(n);
+  const long rows = SUNDenseMatrix_Rows(jac);
+  Eigen::Map<Matrix> j(SUNDenseMatrix_Data(jac), rows, rows);
+  if (rows > n) j.setZero();
   try {
-    return impl->system->jacobian(t, impl->y, j) ? 0 : 1;
+    return impl->system->jacobian(t, impl->y, j.topLeftCorner(n, n)) ? 0 : 1;
   } catch (const std::exception& e) {
     impl->last_error = e.what();
     return -1;
@@ -192,14 +200,16 @@ int jacCallback(realtype t, N_Vector y, N_Vector, SUNMatrix jac, void* user, N_V
 int projCallback(realtype t, N_Vector ycur, N_Vector corr, realtype, N_Vector, void* user) {
   auto* impl = static_cast<Impl*>(user);
   Vector& projected = impl->projected;
-  projected = view(ycur);
+  const long n = impl->y.size();  // fused quadratures are not projected
+  projected = view(ycur).head(n);
   try {
     if (!impl->system->project(t, projected)) return 1;
   } catch (const std::exception& e) {
     impl->last_error = e.what();
     return -1;
   }
-  view(corr) = projected - view(ycur);
+  view(corr).setZero();
+  view(corr).head(n) = projected - view(ycur).head(n);
   return 0;
 }
 
@@ -495,8 +505,8 @@ std::string overBudget(long steps, long max_steps, double floor, double t0, doub
 /// The state is (y, quadratures): the integrands are the quadratures' derivatives.
 int erkRhs(realtype t, N_Vector y, N_Vector ydot, void* user) {
   Impl& impl = *static_cast<Impl*>(user);
-  const int flag = evaluateRhs(impl, t, NV_DATA_S(y), NV_DATA_S(ydot));
-  if (flag != 0 || impl.quad.size() == 0) return flag;
+  const int flag = evaluateRhs(impl, t, NV_DATA_S(y), NV_DATA_S(ydot));  // fused: with the integrands
+  if (flag != 0 || impl.quad.size() == 0 || impl.fused) return flag;
   return evaluateQuadrature(impl, t, NV_DATA_S(y), NV_DATA_S(ydot) + impl.y.size());
 }
 
@@ -524,6 +534,7 @@ IntegrationOutcome CvodesIntegrator::integrateExplicit(OdeSystem& system, double
   auto fail = [&](const std::string& what) { return failed(out, impl, what); };
   if (record) *record = DenseTrajectory(n);
 
+  impl.fused = nq > 0 && settings.quadrature_with_rhs && system.quadratureWithRhs();
   ErkRun run;
   run.y = N_VNew_Serial(n + nq, impl.context);
   run.dky = N_VNew_Serial(n + nq, impl.context);
@@ -645,6 +656,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   impl.last_error.clear();
   impl.solver_error.clear();
   impl.rhs_evaluations = 0;
+  impl.fused = false;
   if (settings.explicit_runge_kutta) return integrateExplicit(system, t0, t1, y0, grid, settings, record, cancel);
 
   const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;
@@ -653,12 +665,18 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   auto fail = [&](const std::string& what) { return failed(out, impl, what); };
   if (record) *record = DenseTrajectory(n);
 
+  // Quadratures that share the right-hand side's work ride in the state (dense BDF).
+  impl.fused = nq > 0 && settings.quadrature_with_rhs && system.quadratureWithRhs() && settings.stiff &&
+               !(settings.structured_newton && system.hasNewtonSolver());
+  const int ny = impl.fused ? n + nq : n;  // CVODES' state
   CvodesRun run;
-  run.y = N_VNew_Serial(n, impl.context);
-  run.dky = N_VNew_Serial(n, impl.context);
+  run.y = N_VNew_Serial(ny, impl.context);
+  run.dky = N_VNew_Serial(ny, impl.context);
   useFastOperations(run.y);  // CVODES' own vectors are clones of y
   useFastOperations(run.dky);
-  view(run.y) = y0;
+  view(run.y).head(n) = y0;
+  view(run.y).tail(ny - n).setZero();
+  const Eigen::Map<const Vector> dky(N_VGetArrayPointer(run.dky), n);  // the system's part of CVodeGetDky's
   run.mem = CVodeCreate(settings.stiff ? CV_BDF : CV_ADAMS, impl.context);
   if (!run.mem) return fail("CVodeCreate failed");
   CVodeSetErrHandlerFn(run.mem, errCallback, &impl);
@@ -674,7 +692,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     CVodeSetLinearSolver(run.mem, run.solver, nullptr);
     if (system.hasProjection()) CVodeSetProjFn(run.mem, projCallback);
   } else if (settings.stiff) {
-    run.matrix = SUNDenseMatrix(n, n, impl.context);
+    run.matrix = SUNDenseMatrix(ny, ny, impl.context);
     useFastOperations(run.matrix);  // and CVODES' saved copy is its clone
     run.solver = DenseDirectSolver::create(impl.context);
     CVodeSetLinearSolver(run.mem, run.solver, run.matrix);
@@ -684,7 +702,7 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     run.fixed_point = SUNNonlinSol_FixedPoint(run.y, 0, impl.context);
     CVodeSetNonlinearSolver(run.mem, run.fixed_point);
   }
-  if (nq > 0) {
+  if (nq > 0 && !impl.fused) {
     run.q = N_VNew_Serial(nq, impl.context);
     useFastOperations(run.q);
     N_VConst(0.0, run.q);
@@ -738,33 +756,33 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
     while (next + 1 < stops.size() && (t - stops[next]) * direction > eps) {
       const double tg = stops[next++];
       CVodeGetDky(run.mem, tg, 0, run.dky);
-      y_grid = view(run.dky);
+      y_grid = dky;
       if (system.hasProjection() && !system.project(tg, y_grid))
         return fail("the interpolated solution cannot be projected at t = " + std::to_string(tg));
       if (record) {
         CVodeGetDky(run.mem, tg, 1, run.dky);
-        closeInterval(tg, y_grid, view(run.dky));
-        system.onRecordedStep(tg, y_grid, view(run.dky), true);
-        knots.keep(tg, y_grid, view(run.dky));
+        closeInterval(tg, y_grid, dky);
+        system.onRecordedStep(tg, y_grid, dky, true);
+        knots.keep(tg, y_grid, dky);
       } else {
         system.onStep(tg, y_grid, true);
       }
     }
-    y_now = view(run.y);
+    y_now = view(run.y).head(n);
     const bool on_grid = std::abs(t - stops[next]) <= eps;
     if (on_grid) t = stops[next];
     if (on_grid || settings.report_every_step) {
       if (record) {
         CVodeGetDky(run.mem, t, 1, run.dky);
-        closeInterval(t, y_now, view(run.dky));
-        system.onRecordedStep(t, y_now, view(run.dky), on_grid);
-        knots.keep(t, y_now, view(run.dky));
+        closeInterval(t, y_now, dky);
+        system.onRecordedStep(t, y_now, dky, on_grid);
+        knots.keep(t, y_now, dky);
       } else {
         system.onStep(t, y_now, on_grid);
       }
     } else if (pending.active()) {  // held with the step's derivative (its interpolant is gone later)
       CVodeGetDky(run.mem, t, 1, run.dky);
-      pending.add(t, y_now, view(run.dky));
+      pending.add(t, y_now, dky);
     }
     out.time_reached = t;
     if (on_grid) {
@@ -774,7 +792,9 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   }
   if (record) knots.moveInto(*record, direction < 0);
   out.final_state = y_now;
-  if (nq > 0) {
+  if (impl.fused) {
+    out.quadrature = view(run.y).tail(nq);
+  } else if (nq > 0) {
     double tq = 0.0;
     CVodeGetQuad(run.mem, &tq, run.q);
     out.quadrature = view(run.q);

@@ -73,6 +73,11 @@ void CostData::provideTensions(const Eigen::Ref<const Vector>& tension, const Ei
   have_tensions_ = 2;
 }
 
+void CostData::provideTensions(const Eigen::Ref<const Vector>& tension) {
+  tension_ = tension;
+  have_tensions_ = 1;
+}
+
 const BodyFrames& CostData::desiredFrames() {
   if (!have_desired_frames_ || !have_desired_) {
     computeBodyFrames(model_, desiredState().head(model_.numConfiguration()), desired_frames_);
@@ -124,21 +129,29 @@ Cost::Cost(const Model& model, std::shared_ptr<const CostModel> cost, const Desi
 
 double Cost::running(double t, const Vector& x, const Vector& u) {
   data_.at(t, x, u);
-  double sum = 0.0;
-  for (const auto& term : cost_->terms)
-    if (const double w = runningWeight(*term, t); w != 0.0) sum += w * term->value(data_);
-  return sum;
+  return sumHere(t, nullptr);
+}
+
+double Cost::running(double t, const Vector& x, const Vector& u, const Eigen::Ref<const Vector>& tension,
+                     double* constraint_part) {
+  data_.at(t, x, u);
+  data_.provideTensions(tension);
+  return sumHere(t, constraint_part);
 }
 
 double Cost::running(double t, const Vector& x, const Vector& u, double& constraint_part) {
   data_.at(t, x, u);
+  return sumHere(t, &constraint_part);
+}
+
+double Cost::sumHere(double t, double* constraint_part) {
   double sum = 0.0;
-  constraint_part = 0.0;
+  if (constraint_part) *constraint_part = 0.0;
   for (const auto& term : cost_->terms)
     if (const double w = runningWeight(*term, t); w != 0.0) {
       const double value = w * term->value(data_);
       sum += value;
-      if (term->isConstraint()) constraint_part += value;
+      if (constraint_part && term->isConstraint()) *constraint_part += value;
     }
   return sum;
 }

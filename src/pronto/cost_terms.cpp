@@ -47,7 +47,14 @@ struct AttachedVector {
   Attachment kind;
   double weight;
   std::vector<int> chain;
+  std::vector<int> variables;  // model.bodyVariable of each chain body
 };
+
+std::vector<int> chainVariables(const Model& model, const std::vector<int>& chain) {
+  std::vector<int> variables;
+  for (const int body : chain) variables.push_back(model.bodyVariable(body));
+  return variables;
+}
 
 class AttachedVectorsTerm : public CostTerm {
  public:
@@ -69,22 +76,20 @@ class AttachedVectorsTerm : public CostTerm {
     const int nq = model.numConfiguration();
     const BodyFrames& at = data.frames();
     const BodyFrames& desired = data.desiredFrames();
-    Matrix jacobian(3, nq);
+    // Only the chain's entries are nonzero: the Jacobian by its chain columns (the
+    // gradient is evaluated at every time the LQ solves ask for).
+    thread_local std::vector<Vector3> columns;
     for (const AttachedVector& v : vectors_) {
       const Vector3 now = attachedVector(at, v.body, v.offset, v.kind);
       const Vector3 residual = now - attachedVector(desired, v.body, v.offset, v.kind);
-      attachedJacobian(model, at, v.chain, now, v.kind, jacobian);
+      const int n = static_cast<int>(v.chain.size());
+      columns.resize(n);
+      attachedJacobianColumns(model, at, v.chain, now, v.kind, columns.data());
       const double s = 2.0 * scale * v.weight;
-      out.lx.head(nq).noalias() += s * (jacobian.transpose() * residual);
+      for (int k = 0; k < n; ++k) out.lx[v.variables[k]] += s * columns[k].dot(residual);
       if (!hessian) continue;
-      // Only the chain's rows and columns are nonzero.
-      for (const int i : v.chain) {
-        const int vi = model.bodyVariable(i);
-        for (const int j : v.chain) {
-          const int vj = model.bodyVariable(j);
-          out.lxx(vi, vj) += s * jacobian.col(vi).dot(jacobian.col(vj));
-        }
-      }
+      for (int k = 0; k < n; ++k)
+        for (int l = 0; l < n; ++l) out.lxx(v.variables[k], v.variables[l]) += s * columns[k].dot(columns[l]);
       if (*hessian == Hessian::kFull)
         addAttachedHessian(model, at, v.chain, now, v.kind, residual, s, out.lxx.topLeftCorner(nq, nq));
     }
@@ -312,7 +317,8 @@ std::shared_ptr<const CostTerm> makeBodyOrientation(const Model& model, std::str
   std::vector<AttachedVector> vectors;
   for (const ResolvedBody& b : tracked)
     for (int axis = 0; axis < 3; ++axis)  // |R - R_d|_F^2: the three columns
-      vectors.push_back({b.body, Vector3::Unit(axis), Attachment::kDirection, b.weight, b.chain});
+      vectors.push_back(
+          {b.body, Vector3::Unit(axis), Attachment::kDirection, b.weight, b.chain, chainVariables(model, b.chain)});
   return std::make_shared<BodyOrientationTerm>(std::move(name), std::move(vectors), std::move(bodies), weight,
                                                terminal_weight);
 }
@@ -325,7 +331,8 @@ std::shared_ptr<const CostTerm> makeBodyPosition(const Model& model, std::string
     checkWeight(p.weight, "cost term '" + name + "': point '" + p.name + "'");
     if (!p.offset.allFinite()) throw MorphError("cost term '" + name + "': point '" + p.name + "': offset is not finite");
     const int index = requireBody(model, p.body, name);
-    vectors.push_back({index, p.offset, Attachment::kPoint, p.weight, jointChain(model, index)});
+    const std::vector<int> chain = jointChain(model, index);
+    vectors.push_back({index, p.offset, Attachment::kPoint, p.weight, chain, chainVariables(model, chain)});
   }
   return std::make_shared<BodyPositionTerm>(std::move(name), std::move(vectors), std::move(points), weight,
                                             terminal_weight);

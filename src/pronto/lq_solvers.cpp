@@ -566,7 +566,7 @@ class RegulatorRiccati : public OdeSystem {
  public:
   RegulatorRiccati(LocalModel& local, const SolverOptions& o)
       : gains_(local.problem().model->numInput() * local.problem().model->numState()),
-        local_(local), n_(local.problem().model->numState()), p_(n_, n_) {
+        local_(local), n_(local.problem().model->numState()), p_(n_, n_), spacing_(o.regulator_gain_spacing) {
     const CostWeights& w = local.problem().regulator;
     q_ = (w.state * o.regulator_state_scale).asDiagonal();
     r_inv_ = (w.input * o.regulator_input_scale).cwiseInverse();
@@ -594,9 +594,22 @@ class RegulatorRiccati : public OdeSystem {
   }
   bool solveNewton(double gamma, Vector& b) override { return newton_.solve(gamma, b); }
   void onStep(double t, const Vector& y, bool) override {
-    if (t > local_.problem().end_time) return;  // gains at the step ends (and at T)
+    // Gains at T, t0, and the step ends at least spacing_ apart or where the gain moved
+    // by more than 1 % of its largest entry since the last one kept (a terminal boundary
+    // layer, with no lead time; a stiff stretch).
+    const MorphProblem& pb = local_.problem();
+    if (t > pb.end_time) return;
     gainAt(t, y);
+    const bool near = last_kept_ - t < spacing_ && t > pb.start_time;
+    if (near && (rbp_ - kept_gain_).lpNorm<Eigen::Infinity>() <= 0.01 * kept_gain_.lpNorm<Eigen::Infinity>()) return;
     gains_.add(t, Eigen::Map<const Vector>(rbp_.data(), rbp_.size()));
+    last_kept_ = t;
+    kept_gain_ = rbp_;
+  }
+  /// Starts the record again (a pass restarted from T).
+  void restartRecord() {
+    gains_ = SplineBuilder(local_.problem().model->numInput() * n_);
+    last_kept_ = std::numeric_limits<double>::infinity();
   }
   SplineBuilder gains_;
 
@@ -610,10 +623,12 @@ class RegulatorRiccati : public OdeSystem {
   }
   LocalModel& local_;
   int n_;
-  Matrix q_, p_, ap_, bp_, rbp_;
+  Matrix q_, p_, ap_, bp_, rbp_, kept_gain_;
   Vector r_inv_;
   RiccatiRateWorkspace rate_workspace_;
   RiccatiNewtonSystems newton_;
+  double spacing_;  // SolverOptions::regulator_gain_spacing
+  double last_kept_ = std::numeric_limits<double>::infinity();  // the record's last time
 };
 
 // -q' = (A - B K)' q + a - K' b
@@ -890,8 +905,8 @@ class DescentRiccati : public OdeSystem {
   RiccatiNewtonSystems newton_;
 };
 
-// -r' = (A - B Ko)' r + a - Ko' b with Ko given (an earlier Newton Riccati's gain), and
-// vo = Ro^-1 (B' r + b): the affine term of a simplified Newton direction. Records
+// -r' = (A - B Ko)' r + a - Ko' b with Ko given (an earlier Riccati's gain), and
+// vo = Ro^-1 (B' r + b): the affine term of a direction with a kept gain. Records
 // (Ko, vo) at every step end like DescentRiccati, for the forward pass.
 class DescentAffineTerm : public OdeSystem {
  public:
@@ -1038,7 +1053,7 @@ LqOutcome solveRegulator(LocalModel& local, const SolverOptions& options, Cvodes
   };
   IntegrationOutcome run = integrate(settings);
   long steps = run.steps;
-  retryByBdf(settings, run, steps, [&] { system.gains_ = SplineBuilder(pb.model->numInput() * n); }, integrate);
+  retryByBdf(settings, run, steps, [&] { system.restartRecord(); }, integrate);
   LqOutcome out = outcomeOf(run, "regulator Riccati");
   out.riccati_steps = steps;
   if (!out.ok) return out;
@@ -1208,7 +1223,7 @@ LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, cons
   IntegratorSettings settings = options.riccati_integration;
   settings.report_every_step = true;
   const IntegrationOutcome run = integrator.integrate(affine, pb.end_time, pb.start_time, r_end, {}, settings, nullptr, cancel);
-  LqOutcome out = outcomeOf(run, "simplified Newton affine term");
+  LqOutcome out = outcomeOf(run, "kept-gain affine term");
   if (!out.ok) return out;
   return solveDirection(local, affine.gains.build(), options, integrator, direction, cancel, r_end, out);
 }

@@ -49,7 +49,8 @@ void applyIntegration(const YAML::Node& node, IntegratorSettings& s, const std::
             {"explicit_runge_kutta", setter(s.explicit_runge_kutta)},
             {"steps_end_on_grid", setter(s.steps_end_on_grid)},
             {"report_every_step", setter(s.report_every_step)},
-            {"record_refinement", setter(s.record_refinement)}},
+            {"record_refinement", setter(s.record_refinement)},
+            {"quadrature_with_rhs", setter(s.quadrature_with_rhs)}},
            where);
   if (!(s.record_refinement >= 0)) throw MorphError(where + ".record_refinement: must be >= 0 (0: off)");
 }
@@ -82,7 +83,9 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"regulator_state_scale", setter(o.regulator_state_scale)},
             {"regulator_input_scale", setter(o.regulator_input_scale)},
             {"regulator_lead_time", setter(o.regulator_lead_time)},
+            {"regulator_gain_spacing", setter(o.regulator_gain_spacing)},
             {"regulator_reuse_decrease", setter(o.regulator_reuse_decrease)},
+            {"steepest_gain_reuse", setter(o.steepest_gain_reuse)},
             {"kept_regulator_trials", setter(o.kept_regulator_trials)},
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},
@@ -134,6 +137,8 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
   if (!(o.loosest_trial_tolerance > 0)) throw MorphError(where + ".loosest_trial_tolerance: must be > 0");
   if (!(o.newton_start_descent > 0)) throw MorphError(where + ".newton_start_descent: must be > 0");
   if (!(o.regulator_reuse_decrease >= 0)) throw MorphError(where + ".regulator_reuse_decrease: must be >= 0");
+  if (!(o.regulator_gain_spacing >= 0)) throw MorphError(where + ".regulator_gain_spacing: must be >= 0");
+  if (o.steepest_gain_reuse < 0) throw MorphError(where + ".steepest_gain_reuse: must be >= 0");
   if (!(o.newton_gain_reuse_ratio >= 0)) throw MorphError(where + ".newton_gain_reuse_ratio: must be >= 0");
   if (!(o.newton_gain_reuse_within >= 0)) throw MorphError(where + ".newton_gain_reuse_within: must be >= 0");
   if (o.kept_regulator_trials < 1) throw MorphError(where + ".kept_regulator_trials: must be >= 1");

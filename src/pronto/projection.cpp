@@ -6,6 +6,16 @@
 namespace marionette_morph {
 
 namespace {
+/// The cost (and, with 2 integrands, its constraint part) at (t, x, u), with the tensions
+/// of the dynamics solve `data` made there.
+void integrandsWithTensions(Cost& cost, double t, const Vector& x, const Vector& u, const ModelData& data, int size,
+                            Vector& integrand) {
+  integrand.resize(size);
+  double constraint_part = 0.0;
+  integrand[0] = cost.running(t, x, u, data.tension, size > 1 ? &constraint_part : nullptr);
+  if (size > 1) integrand[1] = constraint_part;
+}
+
 class ClosedLoop : public OdeSystem {
  public:
   ClosedLoop(const MorphProblem& problem, const Curve& curve, const FeedbackGain* gain)
@@ -47,6 +57,15 @@ class ClosedLoop : public OdeSystem {
     integrand.resize(quadratureDimension());
     if (integrand.size() == 1) integrand[0] = cost_.running(t, x, u_);
     else integrand[0] = cost_.running(t, x, u_, integrand[1]);
+    return true;
+  }
+  // A cost that reads the tensions takes them from the right-hand side's dynamics solve
+  // (the integrands ride in the state): otherwise each step's integrand costs a dynamics
+  // solve of its own, as many as the right-hand sides.
+  bool quadratureWithRhs() const override { return cost_.dependsOnTensions(); }
+  bool rhsWithQuadrature(double t, const Vector& x, Vector& xdot, Vector& integrand) override {
+    if (!rhs(t, x, xdot)) return false;
+    integrandsWithTensions(cost_, t, x, u_, data_, quadratureDimension(), integrand);
     return true;
   }
   bool hasProjection() const override { return model_.numStrings() > 0; }
@@ -118,6 +137,16 @@ class SampledTracking : public OdeSystem {
     u_ = (1.0 - s) * u_k_ + s * u_next_;
     if (integrand.size() == 1) integrand[0] = cost_.running(t, x, u_);
     else integrand[0] = cost_.running(t, x, u_, integrand[1]);
+    return true;
+  }
+  // As ClosedLoop: a cost that reads the tensions takes the dynamics solve's.
+  bool quadratureWithRhs() const override { return cost_.dependsOnTensions(); }
+  bool rhsWithQuadrature(double t, const Vector& x, Vector& xdot, Vector& integrand) override {
+    const double s = fraction(t);
+    u_ = (1.0 - s) * u_k_ + s * u_next_;
+    computeDynamics(model_, data_, x, u_);
+    xdot = data_.xdot;
+    integrandsWithTensions(cost_, t, x, u_, data_, quadratureDimension(), integrand);
     return true;
   }
   bool hasProjection() const override { return model_.numStrings() > 0; }

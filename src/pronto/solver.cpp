@@ -245,6 +245,9 @@ class SolveRun {
   /// The regulator (built about the iterate or kept), and on two threads a steepest
   /// direction beside it.
   bool regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& local);
+  /// The steepest direction into steepest_ and steepest_lq_: with the kept steepest gain
+  /// (use_steepest_gain_), else fresh (its gain kept if the options say so).
+  void solveSteepestDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator);
   /// The descent direction: the kept Newton gain's, a fresh Newton one, or steepest.
   bool computeDirection(const IterationPlan& plan, LocalModel& local);
   /// Convergence, a non-descent direction, the iteration limit.
@@ -293,6 +296,12 @@ class SolveRun {
   // The feedback gain of the last fresh Newton direction, if it took a full step in the
   // quadratic phase (SolverOptions::newton_gain_reuse_ratio): for the next iteration only.
   std::optional<CubicSpline> kept_newton_gain_;
+  // The gain of the last fresh steepest direction: kept with the regulator
+  // (SolverOptions::steepest_gain_reuse).
+  std::optional<CubicSpline> steepest_gain_;
+  bool use_steepest_gain_ = false;  // this iteration's steepest direction is solved with it
+  int steepest_gain_uses_ = 0;       // iterations it has served
+  bool last_search_blew_up_ = true;  // the last accepted search had a trial that failed to project
   bool convexified_fallback_ = false;  // the iteration is repeated with the convexified Newton direction
   bool newton_search_failed_ = false;  // the iteration is repeated with the steepest direction
   // The Newton model's regularization mu(t) (SolverOptions::newton_regularization_retries):
@@ -468,6 +477,12 @@ bool SolveRun::regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& 
   // computed beside it, on copies of the problem and iterate (per-object caches).
   steepest_ = DescentDirection();
   steepest_lq_ = LqOutcome();
+  // A kept regulator means the iterate moved little since it was built: so does the
+  // steepest Riccati's gain, solved about the same iterate.
+  use_steepest_gain_ = regulated_.has_value() && steepest_gain_.has_value() &&
+                       steepest_gain_uses_ < options_.steepest_gain_reuse;
+  if (!use_steepest_gain_) steepest_gain_.reset();
+  report_.steepest_gain_kept = use_steepest_gain_;
   std::exception_ptr side_failure;
   std::thread side;
   MorphProblem side_problem;
@@ -478,7 +493,7 @@ bool SolveRun::regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& 
     side_iterate = result_.trajectory;
     side = std::thread([&, side_local = LocalModel(local, side_problem, side_iterate)]() mutable {
       try {
-        steepest_lq_ = solveDescent(side_local, false, steepest_options, side_integrator_, steepest_, cancel_);
+        solveSteepestDirection(side_local, steepest_options, side_integrator_);
       } catch (...) {
         side_failure = std::current_exception();
       }
@@ -505,6 +520,22 @@ bool SolveRun::regulateAndSteepestBeside(const IterationPlan& plan, LocalModel& 
   return false;
 }
 
+void SolveRun::solveSteepestDirection(LocalModel& local, const SolverOptions& options, CvodesIntegrator& integrator) {
+  if (use_steepest_gain_) {
+    steepest_lq_ = solveDescentWithGain(local, *steepest_gain_, options, integrator, steepest_, cancel_);
+    ++steepest_gain_uses_;
+    return;
+  }
+  if (options_.steepest_gain_reuse == 0 || options_.steepest_metric != "cost") {
+    steepest_lq_ = solveDescent(local, false, options, integrator, steepest_, cancel_);
+    return;
+  }
+  CubicSpline gains;
+  steepest_lq_ = solveDescent(local, false, options, integrator, steepest_, cancel_, 0, &gains);
+  steepest_gain_uses_ = 0;
+  if (steepest_lq_.ok) steepest_gain_ = std::move(gains);
+}
+
 bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
   const SolverOptions& steepest_options = steepestOptions(plan);
   bool try_newton = plan.try_newton;
@@ -520,7 +551,7 @@ bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
   };
   // The steepest direction, computed here unless the side thread has.
   auto solveSteepest = [&] {
-    if (!steepest_beside_) steepest_lq_ = solveDescent(local, false, steepest_options, integrator_, steepest_, cancel_);
+    if (!steepest_beside_) solveSteepestDirection(local, steepest_options, integrator_);
   };
   if (plan.check_by_steepest) {
     solveSteepest();
@@ -627,6 +658,23 @@ bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
   }
   if (!have_direction) {
     if (!plan.check_by_steepest) solveSteepest();
+    // The kept gain's direction is the steepest one of a nearby metric: one that is no
+    // descent, failed, or would stop the solve is computed afresh (convergence is
+    // judged on the fresh one).
+    if (use_steepest_gain_ && (!steepest_lq_.ok || !(steepest_.descent < 0.0) || withinTolerance(steepest_.descent))) {
+      if (steepest_lq_.cancelled) return end(SolverStatus::kCancelled, "cancelled");
+      char text[200];
+      if (steepest_lq_.ok)
+        std::snprintf(text, sizeof text, "the kept steepest gain gave Dh.zeta %.3g: a fresh steepest direction",
+                      steepest_.descent);
+      else
+        std::snprintf(text, sizeof text, "the kept steepest gain: %s: a fresh steepest direction",
+                      steepest_lq_.message.c_str());
+      appendNote(report_, text);
+      use_steepest_gain_ = report_.steepest_gain_kept = false;
+      steepest_gain_.reset();
+      solveSteepestDirection(local, steepest_options, integrator_);
+    }
     lq = steepest_lq_;
     direction_ = std::move(steepest_);
     if (!lq.ok) {
@@ -638,7 +686,7 @@ bool SolveRun::computeDirection(const IterationPlan& plan, LocalModel& local) {
     // its iteration 8 with and without the far settings: 997 against 1907); by its own
     // count the arm's first Newton Riccati (2113 steps) would have had 1.4x its steps,
     // not the 3x meant.
-    steepest_riccati_steps_ = lq.riccati_steps * (plan.far_out ? 2 : 1);
+    if (!use_steepest_gain_) steepest_riccati_steps_ = lq.riccati_steps * (plan.far_out ? 2 : 1);
     report_.method = DescentMethod::kSteepest;
     stationarity_ = direction_.descent;
     if (options_.steepest_conjugate) {
@@ -708,8 +756,15 @@ SearchEnd SolveRun::lineSearch() {
   const double cost_noise = costNoise();
   bool accepted = false;
   double gamma = 1.0;
-  if (report_.method == DescentMethod::kSteepest && !result_.history.empty() && result_.history.back().step > 0.0)
+  // After a search whose longer trials blew up, a steepest one starts one step above the
+  // step it accepted: the region's dynamics cut the steps, not the direction. One whose
+  // trials only failed the Armijo test says nothing about the next direction's step
+  // (cmu-05_12.bvh's 10 s window: a conjugate direction whose cost barely fell accepted
+  // 1/512, and nine iterations ramped back to 1, each accepted at its first trial).
+  if (report_.method == DescentMethod::kSteepest && !result_.history.empty() && result_.history.back().step > 0.0 &&
+      last_search_blew_up_)
     gamma = std::min(1.0, result_.history.back().step / options_.armijo_beta);
+  bool blew_up = false;  // a trial of this search failed to project
   std::string last_failure;
   // The iterate's cost that the last judged trial implies through the local model
   // (Newton: h + Dh.zeta (gamma - gamma^2 / 2), steepest: h + gamma Dh.zeta), exact to
@@ -743,6 +798,7 @@ SearchEnd SolveRun::lineSearch() {
                    candidate.cost);
     if (!candidate.ok) {
       last_failure = candidate.message;
+      blew_up = true;
       return false;
     }
     const double curvature = report_.method == DescentMethod::kNewton ? 0.5 * g * g : 0.0;
@@ -843,6 +899,7 @@ SearchEnd SolveRun::lineSearch() {
       }
     }
     gamma_ = gamma;
+    last_search_blew_up_ = blew_up;
     return SearchEnd::kAccepted;
   }
   if (reuse_regulator_) {

@@ -41,6 +41,11 @@ Vector3 attachedVector(const BodyFrames& frames, int body, const Vector3& offset
 void attachedJacobian(const Model& model, const BodyFrames& frames, const std::vector<int>& chain, const Vector3& v,
                       Attachment kind, Eigen::Ref<Matrix> jacobian);
 
+/// The same Jacobian by its nonzero columns: columns[k] = d v / d q_j for j =
+/// model.bodyVariable(chain[k]) (`columns` holds chain.size() vectors).
+void attachedJacobianColumns(const Model& model, const BodyFrames& frames, const std::vector<int>& chain,
+                             const Vector3& v, Attachment kind, Vector3* columns);
+
 /// hessian += scale * sum_k lambda_k d2 v_k / dq dq (nq x nq, symmetric).
 void addAttachedHessian(const Model& model, const BodyFrames& frames, const std::vector<int>& chain, const Vector3& v,
                         Attachment kind, const Vector3& lambda, double scale, Eigen::Ref<Matrix> hessian);

@@ -26,6 +26,16 @@ class OdeSystem {
   virtual bool jacobian(double /*t*/, const Vector& /*y*/, Eigen::Ref<Matrix> /*jac*/) { return false; }
   virtual int quadratureDimension() const { return 0; }
   virtual bool quadrature(double /*t*/, const Vector& /*y*/, Vector& /*integrand*/) { return false; }
+  /// Integrands that share the right-hand side's work (a dynamics solve): with
+  /// IntegratorSettings::quadrature_with_rhs (BDF with the dense solver, or explicit
+  /// Runge-Kutta) they are integrated as extra state components, evaluated by
+  /// rhsWithQuadrature at every right-hand side (the Newton iterations see them with no
+  /// Jacobian rows: nothing depends on them), instead of by quadrature() once per step
+  /// at a point where the right-hand side was not evaluated. Error-controlled alike.
+  virtual bool quadratureWithRhs() const { return false; }
+  virtual bool rhsWithQuadrature(double /*t*/, const Vector& /*y*/, Vector& /*ydot*/, Vector& /*integrand*/) {
+    return false;
+  }
   /// A Newton solver of its own (IntegratorSettings::structured_newton): BDF's Newton
   /// systems (I - gamma J) x = b solved by the system with its Jacobian's structure
   /// (a Riccati equation: Bartels-Stewart on its Lyapunov operator) instead of a dense
@@ -95,6 +105,11 @@ struct IntegratorSettings {
   /// With `stiff`: the Newton systems are solved by the system's own solver where it has
   /// one (OdeSystem::hasNewtonSolver), a dense LU otherwise.
   bool structured_newton = false;
+  /// Quadratures the system computes with its right-hand side (OdeSystem::quadratureWithRhs)
+  /// ride in the state (BDF with the dense solver, explicit Runge-Kutta): they save the
+  /// work the two share (a dynamics solve), at more integrand evaluations (one per
+  /// right-hand side, not per step); they pay where that work dominates the integrand.
+  bool quadrature_with_rhs = false;
 };
 
 enum class IntegrationStatus { kSuccess, kFailed, kCancelled };

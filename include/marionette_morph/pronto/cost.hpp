@@ -70,6 +70,9 @@ class CostData {
   /// Tensions and their Jacobian at this point from the caller (a linearization that
   /// has them tabulated); valid until the next at().
   void provideTensions(const Eigen::Ref<const Vector>& tension, const Eigen::Ref<const Matrix>& jacobian);
+  /// Tensions alone (a dynamics solve the caller made at this point); their Jacobian is
+  /// still computed on first use.
+  void provideTensions(const Eigen::Ref<const Vector>& tension);
   const Model& model() const { return model_; }
 
  private:
@@ -206,6 +209,10 @@ class Cost {
   double running(double t, const Vector& x, const Vector& u);
   /// The same, and the constraint terms' part of it (CostTerm::isConstraint).
   double running(double t, const Vector& x, const Vector& u, double& constraint_part);
+  /// The same with the tensions at (x, u) given (CostData::provideTensions): no dynamics
+  /// solve of its own.
+  double running(double t, const Vector& x, const Vector& u, const Eigen::Ref<const Vector>& tension,
+                 double* constraint_part);
   /// Whether some term is a constraint's barrier.
   bool hasConstraintTerms() const { return constraint_terms_; }
   /// a = l_x, b = l_u.
@@ -243,6 +250,8 @@ class Cost {
   int numTerms() const { return static_cast<int>(cost_->terms.size()); }
 
  private:
+  /// The running sum at data_'s point (and the constraint terms' part, if asked).
+  double sumHere(double t, double* constraint_part);
   const Model& model_;
   std::shared_ptr<const CostModel> cost_;
   double end_time_;

@@ -203,9 +203,9 @@ LqOutcome solveDescent(LocalModel& local, bool newton, const SolverOptions& opti
                        RegularizationProfile* regularization = nullptr, int retries = 0,
                        double first_regularization = 0.1, std::string* note = nullptr);
 
-/// A simplified Newton direction: the descent LQ solution with the feedback gain Ko of
-/// `gains` (solveDescent's, of an earlier Newton direction about a nearby iterate) kept
-/// instead of a new Riccati pass; only the affine term -r' = (A - B Ko)' r + a - Ko' b, r(T) = r1, with
+/// A descent direction with a kept feedback gain: the descent LQ solution with the gain
+/// Ko of `gains` (solveDescent's, of an earlier direction about a nearby iterate: a
+/// simplified Newton direction, or a steepest one) instead of a new Riccati pass; only the affine term -r' = (A - B Ko)' r + a - Ko' b, r(T) = r1, with
 /// vo = Ro^-1 (B' r + b), is solved about `local`, then the forward pass. Its Dh . zeta
 /// is exact for the direction it returns (which is not the exact Newton direction).
 LqOutcome solveDescentWithGain(LocalModel& local, const CubicSpline& gains, const SolverOptions& options,

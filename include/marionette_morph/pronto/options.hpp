@@ -106,8 +106,9 @@ struct SolverOptions {
   /// Armijo: accept gamma when h(P(xi)) <= h + armijo_alpha gamma Dh . zeta.
   double armijo_alpha = 1e-4;
   double armijo_beta = 0.5;            ///< step shrink factor
-  /// Steepest-descent searches start one step above the last accepted step (Newton
-  /// searches always start at 1): fewer trial projections that blow up.
+  /// Steepest-descent searches after one with a trial that blew up start one step above
+  /// the step it accepted (others, and Newton searches, start at 1): fewer trial
+  /// projections that blow up.
   int max_line_search_trials = 30;
   /// Regulator (projection operator) weights, as multiples of the cost weights.
   double regulator_state_scale = 1.0;
@@ -125,6 +126,16 @@ struct SolverOptions {
   /// that accepts no step with a kept regulator is repeated with a new one.
   /// 0: a new regulator every iteration.
   double regulator_reuse_decrease = 0.05;
+  /// While the regulator is kept, so is the gain Ko of the steepest Riccati last solved
+  /// (since the regulator was built), for up to this many iterations in a row: the
+  /// steepest direction then solves only its affine term and forward pass. With a gain
+  /// from a nearby linearization the direction is the exact steepest one in a nearby
+  /// metric (the state weight Qo plus the Riccati's residual with the stale Po); one that
+  /// is no descent direction, or within the tolerance, is solved afresh, so convergence
+  /// is judged on a fresh one. Without the limit, with regulators kept after every full
+  /// step (regulator_reuse_decrease 1e9), the arm's search failed at 39.747 (the optimum:
+  /// 39.686). 0: off.
+  int steepest_gain_reuse = 3;
   /// A search with a kept regulator stops after this many trials (then the iteration is
   /// repeated with a new one): near the optimum a kept regulator that passes no full or
   /// half step is stale, and halving on to the cost's noise (some ten projections) cost
@@ -133,6 +144,17 @@ struct SolverOptions {
   int kept_regulator_trials = 2;
   /// The regulator Riccati starts this long (s) past T with the dynamics frozen at T.
   double regulator_lead_time = 1.0;
+  /// The regulator's gain Kr is kept at T, t0 and the pass's step ends at least this far
+  /// apart (s), or where it moved by more than 1 % of its largest entry since the last
+  /// one kept, a C2 spline through them (0: at every step end). Any gain that stabilizes
+  /// the iterate defines a valid projection, and away from a terminal boundary layer
+  /// (removed by the lead time) Kr varies no faster than the linearization (10 ms knots):
+  /// the puppet's Adams steps are 2 to 3 ms, and kept at every one its gains were 1440
+  /// channels at 4000 to 5000 knots (about 100 MB a regulator, with the line search's
+  /// copy for the paired trial twice that; config/puppet.yaml thins them to 5 ms). Thinned
+  /// by time alone, a regulator without lead time lost its layer and the arm's projections
+  /// blew up; thinned at 5 ms the arm's taut fast drop took 58 iterations against 54.
+  double regulator_gain_spacing = 0.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
   /// between samples; the feedback acts with one sample's delay). As firm as the
   /// projections' own: a softer one (x1e4, the earlier default) let the puppet's result
