@@ -198,3 +198,7 @@ optimizer:
   # doubled steps.
   steepest_conjugate: true
   steepest_extrapolation: 16
+  # A search whose trials only failed the Armijo test (none blew up) is no reason to
+  # start the next one short: a conjugate direction whose cost barely fell accepted 1/512
+  # on cmu-05_12's 10 s window, and nine iterations ramped back to 1.
+  steepest_restart_after_armijo: true

@@ -86,6 +86,7 @@ void applyOptions(const YAML::Node& node, SolverOptions& o, const std::string& w
             {"regulator_gain_spacing", setter(o.regulator_gain_spacing)},
             {"regulator_reuse_decrease", setter(o.regulator_reuse_decrease)},
             {"steepest_gain_reuse", setter(o.steepest_gain_reuse)},
+            {"steepest_restart_after_armijo", setter(o.steepest_restart_after_armijo)},
             {"kept_regulator_trials", setter(o.kept_regulator_trials)},
             {"output_regulator_state_scale", setter(o.output_regulator_state_scale)},
             {"output_regulator_input_scale", setter(o.output_regulator_input_scale)},

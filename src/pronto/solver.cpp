@@ -756,13 +756,12 @@ SearchEnd SolveRun::lineSearch() {
   const double cost_noise = costNoise();
   bool accepted = false;
   double gamma = 1.0;
-  // After a search whose longer trials blew up, a steepest one starts one step above the
-  // step it accepted: the region's dynamics cut the steps, not the direction. One whose
-  // trials only failed the Armijo test says nothing about the next direction's step
-  // (cmu-05_12.bvh's 10 s window: a conjugate direction whose cost barely fell accepted
-  // 1/512, and nine iterations ramped back to 1, each accepted at its first trial).
+  // A steepest search starts one step above the step the last one accepted: fewer
+  // trials that blow up. With steepest_restart_after_armijo, only after a search whose
+  // trials blew up (the region's dynamics cut the steps); after one whose trials only
+  // failed the Armijo test it starts at 1 (SolverOptions).
   if (report_.method == DescentMethod::kSteepest && !result_.history.empty() && result_.history.back().step > 0.0 &&
-      last_search_blew_up_)
+      (last_search_blew_up_ || !options_.steepest_restart_after_armijo))
     gamma = std::min(1.0, result_.history.back().step / options_.armijo_beta);
   bool blew_up = false;  // a trial of this search failed to project
   std::string last_failure;

@@ -106,10 +106,16 @@ struct SolverOptions {
   /// Armijo: accept gamma when h(P(xi)) <= h + armijo_alpha gamma Dh . zeta.
   double armijo_alpha = 1e-4;
   double armijo_beta = 0.5;            ///< step shrink factor
-  /// Steepest-descent searches after one with a trial that blew up start one step above
-  /// the step it accepted (others, and Newton searches, start at 1): fewer trial
-  /// projections that blow up.
+  /// Steepest-descent searches start one step above the last accepted step (Newton
+  /// searches always start at 1): fewer trial projections that blow up.
   int max_line_search_trials = 30;
+  /// ... but only after a search with a trial that blew up; after one whose trials only
+  /// failed the Armijo test a steepest search starts at 1. The puppet's (config/puppet.yaml):
+  /// on cmu-05_12.bvh's 10 s window a conjugate direction whose cost barely fell accepted
+  /// 1/512, and the next nine iterations ramped back to 1, each accepted at its first
+  /// trial. Off by default: the arm's taut fast drop took 43 iterations with it against 36,
+  /// and with the sanitizers' rounding its search ended at the cost's noise unconverged.
+  bool steepest_restart_after_armijo = false;
   /// Regulator (projection operator) weights, as multiples of the cost weights.
   double regulator_state_scale = 1.0;
   /// (A soft regulator: a stiff closed loop costs integrator steps everywhere.)
