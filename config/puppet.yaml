@@ -156,7 +156,7 @@ optimizer:
   # Its gain kept every 5 ms (and where it moves by more than 1 %), not at each of those
   # 2 to 3 ms steps: 1440 channels, about 100 MB a regulator otherwise, twice that with
   # the line search's copy for its paired trial (cmu-05_12's 10 s window peaked at
-  # 548 MB against 797 to 854 MB).
+  # 548 and 642 MB in two runs, against 797 and 854 MB with every step end kept).
   regulator_gain_spacing: 0.005
   # The direction's forward pass (Adams) at the package's default accuracy: 1e-6, its
   # record refined where the grid's Hermite misses it (record_refinement 3). The line

@@ -656,7 +656,6 @@ IntegrationOutcome CvodesIntegrator::integrate(OdeSystem& system, double t0, dou
   impl.last_error.clear();
   impl.solver_error.clear();
   impl.rhs_evaluations = 0;
-  impl.fused = false;
   if (settings.explicit_runge_kutta) return integrateExplicit(system, t0, t1, y0, grid, settings, record, cancel);
 
   const bool debug = std::getenv("MORPH_DEBUG_INTEGRATOR") != nullptr;

@@ -47,14 +47,7 @@ struct AttachedVector {
   Attachment kind;
   double weight;
   std::vector<int> chain;
-  std::vector<int> variables;  // model.bodyVariable of each chain body
 };
-
-std::vector<int> chainVariables(const Model& model, const std::vector<int>& chain) {
-  std::vector<int> variables;
-  for (const int body : chain) variables.push_back(model.bodyVariable(body));
-  return variables;
-}
 
 class AttachedVectorsTerm : public CostTerm {
  public:
@@ -86,10 +79,12 @@ class AttachedVectorsTerm : public CostTerm {
       columns.resize(n);
       attachedJacobianColumns(model, at, v.chain, now, v.kind, columns.data());
       const double s = 2.0 * scale * v.weight;
-      for (int k = 0; k < n; ++k) out.lx[v.variables[k]] += s * columns[k].dot(residual);
+      for (int k = 0; k < n; ++k) out.lx[model.bodyVariable(v.chain[k])] += s * columns[k].dot(residual);
       if (!hessian) continue;
-      for (int k = 0; k < n; ++k)
-        for (int l = 0; l < n; ++l) out.lxx(v.variables[k], v.variables[l]) += s * columns[k].dot(columns[l]);
+      for (int k = 0; k < n; ++k) {
+        const int vk = model.bodyVariable(v.chain[k]);
+        for (int l = 0; l < n; ++l) out.lxx(vk, model.bodyVariable(v.chain[l])) += s * columns[k].dot(columns[l]);
+      }
       if (*hessian == Hessian::kFull)
         addAttachedHessian(model, at, v.chain, now, v.kind, residual, s, out.lxx.topLeftCorner(nq, nq));
     }
@@ -317,8 +312,7 @@ std::shared_ptr<const CostTerm> makeBodyOrientation(const Model& model, std::str
   std::vector<AttachedVector> vectors;
   for (const ResolvedBody& b : tracked)
     for (int axis = 0; axis < 3; ++axis)  // |R - R_d|_F^2: the three columns
-      vectors.push_back(
-          {b.body, Vector3::Unit(axis), Attachment::kDirection, b.weight, b.chain, chainVariables(model, b.chain)});
+      vectors.push_back({b.body, Vector3::Unit(axis), Attachment::kDirection, b.weight, b.chain});
   return std::make_shared<BodyOrientationTerm>(std::move(name), std::move(vectors), std::move(bodies), weight,
                                                terminal_weight);
 }
@@ -331,8 +325,7 @@ std::shared_ptr<const CostTerm> makeBodyPosition(const Model& model, std::string
     checkWeight(p.weight, "cost term '" + name + "': point '" + p.name + "'");
     if (!p.offset.allFinite()) throw MorphError("cost term '" + name + "': point '" + p.name + "': offset is not finite");
     const int index = requireBody(model, p.body, name);
-    const std::vector<int> chain = jointChain(model, index);
-    vectors.push_back({index, p.offset, Attachment::kPoint, p.weight, chain, chainVariables(model, chain)});
+    vectors.push_back({index, p.offset, Attachment::kPoint, p.weight, jointChain(model, index)});
   }
   return std::make_shared<BodyPositionTerm>(std::move(name), std::move(vectors), std::move(points), weight,
                                             terminal_weight);

@@ -604,7 +604,7 @@ class RegulatorRiccati : public OdeSystem {
     if (near && (rbp_ - kept_gain_).lpNorm<Eigen::Infinity>() <= 0.01 * kept_gain_.lpNorm<Eigen::Infinity>()) return;
     gains_.add(t, Eigen::Map<const Vector>(rbp_.data(), rbp_.size()));
     last_kept_ = t;
-    kept_gain_ = rbp_;
+    if (spacing_ > 0.0) kept_gain_ = rbp_;  // (with no spacing every step end is kept)
   }
   /// Starts the record again (a pass restarted from T).
   void restartRecord() {

@@ -60,8 +60,8 @@ class ClosedLoop : public OdeSystem {
     return true;
   }
   // A cost that reads the tensions takes them from the right-hand side's dynamics solve
-  // (the integrands ride in the state): otherwise each step's integrand costs a dynamics
-  // solve of its own, as many as the right-hand sides.
+  // (the integrands ride in the state): as a quadrature, each step's integrand costs a
+  // dynamics solve of its own.
   bool quadratureWithRhs() const override { return cost_.dependsOnTensions(); }
   bool rhsWithQuadrature(double t, const Vector& x, Vector& xdot, Vector& integrand) override {
     if (!rhs(t, x, xdot)) return false;
@@ -119,7 +119,8 @@ class SampledTracking : public OdeSystem {
   double fraction(double t) const { return std::clamp((t - t_k_) / (t_next_ - t_k_), 0.0, 1.0); }
   bool rhs(double t, const Vector& x, Vector& xdot) override {
     const double s = fraction(t);
-    computeDynamics(model_, data_, x, (1.0 - s) * u_k_ + s * u_next_);
+    u_ = (1.0 - s) * u_k_ + s * u_next_;
+    computeDynamics(model_, data_, x, u_);
     xdot = data_.xdot;
     return true;
   }
@@ -142,10 +143,7 @@ class SampledTracking : public OdeSystem {
   // As ClosedLoop: a cost that reads the tensions takes the dynamics solve's.
   bool quadratureWithRhs() const override { return cost_.dependsOnTensions(); }
   bool rhsWithQuadrature(double t, const Vector& x, Vector& xdot, Vector& integrand) override {
-    const double s = fraction(t);
-    u_ = (1.0 - s) * u_k_ + s * u_next_;
-    computeDynamics(model_, data_, x, u_);
-    xdot = data_.xdot;
+    if (!rhs(t, x, xdot)) return false;  // u_ and data_ at (t, x)
     integrandsWithTensions(cost_, t, x, u_, data_, quadratureDimension(), integrand);
     return true;
   }

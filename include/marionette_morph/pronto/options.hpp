@@ -159,7 +159,7 @@ struct SolverOptions {
   /// channels at 4000 to 5000 knots (about 100 MB a regulator, with the line search's
   /// copy for the paired trial twice that; config/puppet.yaml thins them to 5 ms). Thinned
   /// by time alone, a regulator without lead time lost its layer and the arm's projections
-  /// blew up; thinned at 5 ms the arm's taut fast drop took 58 iterations against 54.
+  /// blew up; thinned at 5 ms the arm's taut fast drop takes 73 iterations against 36.
   double regulator_gain_spacing = 0.0;
   /// Regulator of the final sampled-input projection (results have inputs linear
   /// between samples; the feedback acts with one sample's delay). As firm as the

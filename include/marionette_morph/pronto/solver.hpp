@@ -55,8 +55,8 @@ struct IterationReport {
   /// A Newton direction with the previous (Newton) iteration's feedback gain kept: no
   /// costate, Newton terms or Riccati pass this iteration (SolverOptions::newton_gain_reuse_ratio).
   bool newton_gain_kept = false;
-  /// The steepest direction with the gain Ko of the steepest Riccati solved when the
-  /// kept regulator was built: only its affine term solved (SolverOptions::steepest_gain_reuse).
+  /// The steepest direction with the gain Ko of a steepest Riccati solved since the kept
+  /// regulator was built: only its affine term solved (SolverOptions::steepest_gain_reuse).
   bool steepest_gain_kept = false;
   /// The regularization mu of a fresh Newton direction (0: pure Newton;
   /// SolverOptions::newton_regularization_retries).
